@@ -322,6 +322,31 @@ def check(
         raise typer.Exit(ExitCode.INFEASIBLE)
 
 
+@app.command("eval")
+def eval_cmd(
+    spec: Annotated[Path, typer.Argument(help="Task spec (YAML).", show_default=False)],
+    instances: Annotated[int, typer.Option("--instances", min=1, help="Trials: never-seen instances from the test seed range.")] = 50,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="First seed, as an offset into the test range (deterministic by seed).")] = 0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 1,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for trials, trajectories, summary.json and results.md (resumable).")] = Path("eval"),
+    geometry: Annotated[Optional[list[str]], typer.Option("--geometry", help="completion (kPAM-SC), none (keypoints only, as kPAM) or template; repeat to compare on the same instances.")] = None,
+    physics: Annotated[bool, typer.Option("--physics", help="Also execute each plan in MuJoCo against the true mesh (the physics extra).")] = False,
+    no_pages: Annotated[bool, typer.Option("--no-pages", help="Do not write viewer pages for failed trials.")] = False,
+) -> None:
+    """Synth → perceive → plan → check on never-seen instances; a Table-II-style results.md; last line task=… n=… success=…."""
+    from kpamctl.eval.trials import run_eval
+
+    summary = run_eval(spec, instances, seed=seed, workers=workers, out_dir=output, geometries=geometry or ["completion"],
+                       physics=physics, pages=not no_pages)
+    for g in summary.geometries:
+        r = summary.rows[g]
+        typer.echo(f"{g:10s} success {r['successes']}/{r['trials']}  grasp {r['grasp_failures']}  planning {r['planning_failures']}  "
+                   f"collision {r['collisions']}  target missed {r['targets_missed']}"
+                   + (f"  physics {r['physics_successes']}/{r['trials']}" if r.get("physics_success_rate") is not None else ""))
+    typer.echo(f"wrote {summary.table_path} and {summary.summary_path}")
+    typer.echo(summary.last_line())
+
+
 def _report(exc: KpamError) -> None:
     if isinstance(exc, SpecError):
         for d in exc.diagnostics:

@@ -1,0 +1,381 @@
+"""``kpamctl eval``: the paper's Table II in simulation — trials on never-seen instances.
+
+One trial per seed of the synthetic world's *test* range (``seed`` is the first offset into it):
+render the spec's scene with that seed's instance (frame + separate truth), perceive the frame (the
+networks only), plan once per requested geometry (``completion`` = kPAM-SC, and the baselines
+``none`` = kPAM's keypoints only and ``template`` = template registration; see
+:mod:`kpamctl.perception.baselines`), then judge each plan against the truth exactly as
+``kpamctl check --truth`` does. Outcomes, in the paper's classes:
+
+- ``success``: the plan exists, is clear of the true object and the scene at the spec's clearance,
+  closes on the true object, and the true keypoints meet every place constraint;
+- ``grasp failure``: no grasp candidate, or the closed fingers miss the true object;
+- ``planning failure``: the planner found no feasible plan (or perception found no object);
+- ``execution failure``: ``collision`` (a pair below its required clearance on the dense re-check
+  with the true object) or ``target missed`` (a place constraint fails for the true keypoints).
+
+Per trial a JSON file goes to ``DIR/trials/<geometry>/<seed>.json`` (the run resumes: present files
+are reused when their configuration matches), the trajectory to ``DIR/trajectories/…``, and the
+summary to ``DIR/summary.json`` and ``DIR/results.md``. The planner never sees the truth file: it
+is read only after the plan, for judging.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from kpamctl.errors import InputError, KpamError
+from kpamctl.fileio import write_atomic
+
+OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure")
+TRIAL_VERSION = 1
+
+
+@dataclass
+class TrialResult:
+    """One trial of one geometry: its outcome, why, and what was measured (m, s, mm)."""
+
+    seed: int
+    geometry: str
+    outcome: str
+    reason: str = ""
+    kp_err_mm: dict[str, float] = field(default_factory=dict)
+    times_s: dict[str, float] = field(default_factory=dict)
+    plan_status: str = ""
+    route: str = ""
+    violated: list[str] = field(default_factory=list)
+    true_min_clearance: dict[str, Any] = field(default_factory=dict)
+    place: dict[str, bool] = field(default_factory=dict)
+    grasp: dict[str, float] = field(default_factory=dict)
+    trajectory: str = ""
+    page: str = ""
+    physics: dict[str, Any] | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+
+@dataclass
+class EvalSummary:
+    """Per geometry: counts by outcome, success rate, perception and time figures; the table."""
+
+    task: str
+    n: int
+    geometries: list[str]
+    rows: dict[str, dict[str, Any]]
+    trials: dict[str, list[TrialResult]]
+    table_path: Path
+    summary_path: Path
+
+    def last_line(self) -> str:
+        """``task=… n=… success=…`` for kPAM-SC's own geometry (the first requested)."""
+        g = self.geometries[0]
+        row = self.rows[g]
+        line = f"task={self.task} n={self.n} success={row['success_rate']:.3f} geometry={g}"
+        if row.get("physics_success_rate") is not None:
+            line += f" physics_success={row['physics_success_rate']:.3f}"
+        return line
+
+
+# --- one trial -------------------------------------------------------------------------------
+
+_TASKS: dict[str, Any] = {}
+
+
+def _task(spec_path: str):
+    from kpamctl.spec.validate import load_task
+
+    if spec_path not in _TASKS:
+        _TASKS[spec_path] = load_task(spec_path)
+    return _TASKS[spec_path]
+
+
+def _trial_file(out_dir: Path, geometry: str, seed: int) -> Path:
+    return out_dir / "trials" / geometry / f"{seed}.json"
+
+
+def _config(spec_path: str, physics: bool) -> dict[str, Any]:
+    return {"version": TRIAL_VERSION, "spec": str(Path(spec_path).resolve()), "physics": bool(physics)}
+
+
+def _load_done(path: Path, config: dict[str, Any]) -> TrialResult | None:
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if data.get("config") != config:
+        return None
+    return TrialResult(**data)
+
+
+def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str, dict[str, Any]]:
+    """(outcome, reason, details) of a trajectory against the truth (``kpamctl check --truth``)."""
+    from kpamctl.eval.dense_check import check_files
+
+    report, _ = check_files(traj_path, spec_path, truth_path=truth_path)
+    low = report.minimum
+    details = {
+        "true_min_clearance": ({"distance": round(low.distance, 6), "required": round(low.required, 6), "pair": [low.a, low.b], "t": round(low.t, 3)}
+                               if low else {}),
+        "place": {k: bool(v) for k, v in report.place.items()},
+        "grasp": {k: (round(float(v), 6) if np.isfinite(v) else None) for k, v in report.grasp.items()},
+    }
+    if not report.grasp_ok:
+        far = max(report.grasp.items(), key=lambda kv: kv[1])
+        return "grasp failure", f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
+    if report.violations:
+        v = min(report.violations, key=lambda p: p.distance - p.required)
+        return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {v.required * 1000:.1f})", details
+    missed = [label for label, ok in report.place.items() if not ok]
+    if missed:
+        return "execution failure", "target missed: " + ", ".join(missed), details
+    return "success", "", details
+
+
+def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, physics: bool = False,
+             pages: bool = True) -> list[TrialResult]:
+    """All requested geometries' trials on one seed (those already on disk are reused)."""
+    from kpamctl.perception.baselines import object_for
+    from kpamctl.perception.perceive import perceive
+    from kpamctl.plan.planner import plan
+    from kpamctl.plan.trajectory import save_trajectory
+    from kpamctl.synth import synth_frame
+
+    out = Path(out_dir)
+    config = _config(spec_path, physics)
+    done = {g: _load_done(_trial_file(out, g, seed), config) for g in geometries}
+    todo = [g for g in geometries if done[g] is None]
+    if not todo:
+        return [done[g] for g in geometries]  # type: ignore[misc]
+    task = _task(spec_path)
+    frames = out / "frames"
+    frames.mkdir(parents=True, exist_ok=True)
+    frame = frames / f"{seed}.npz"
+    t0 = time.perf_counter()
+    res = synth_frame(spec_path, seed, frame)
+    synth_s = time.perf_counter() - t0
+    try:
+        t0 = time.perf_counter()
+        perception = perceive(frame, task.category, workspace=task.workspace)  # the frame only; truth stays unread
+        perceive_s = time.perf_counter() - t0
+        perceive_error = ""
+    except KpamError as exc:
+        perception, perceive_s, perceive_error = None, time.perf_counter() - t0, str(exc)
+    with np.load(res.truth_path, allow_pickle=False) as f:  # judging only, after perception
+        names = [str(s) for s in f["keypoint_names"]]
+        kp_true = {n: np.asarray(f["keypoints"][i], float) for i, n in enumerate(names)}
+    kp_err = ({n: round(float(np.linalg.norm(perception.keypoints[i] - kp_true[n])) * 1000, 3)
+               for i, n in enumerate(perception.keypoint_names)} if perception is not None else {})
+    results: dict[str, TrialResult] = {g: r for g, r in done.items() if r is not None}
+    for g in todo:
+        trial = TrialResult(seed, g, "planning failure", kp_err_mm=kp_err, config=config,
+                            times_s={"synth": round(synth_s, 4), "perceive": round(perceive_s, 4)})
+        results[g] = trial
+        if perception is None:
+            trial.reason = f"perception: {perceive_error}"
+            continue
+        try:
+            obj = object_for(perception, g)
+        except KpamError as exc:
+            trial.reason = f"object model: {exc}"
+            continue
+        t0 = time.perf_counter()
+        planned = plan(task, obj)
+        trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
+        rep = planned.report
+        trial.plan_status, trial.route, trial.violated = rep.status, rep.route, list(rep.violated)
+        if planned.trajectory is None:
+            grasp_less = rep.grasps_tried == 0 and "grasp" in rep.message
+            trial.outcome = "grasp failure" if grasp_less else "planning failure"
+            trial.reason = rep.message
+            continue
+        traj_path = out / "trajectories" / g / f"{seed}.json"
+        traj_path.parent.mkdir(parents=True, exist_ok=True)
+        save_trajectory(planned.trajectory, traj_path)
+        trial.trajectory = str(traj_path.relative_to(out))
+        t0 = time.perf_counter()
+        trial.outcome, trial.reason, details = _judge(traj_path, spec_path, res.truth_path)
+        trial.times_s["check"] = round(time.perf_counter() - t0, 4)
+        trial.true_min_clearance, trial.place, trial.grasp = details["true_min_clearance"], details["place"], details["grasp"]
+        if physics:
+            trial.physics = _simulate(traj_path, res.truth_path)
+        if pages and not trial.success:
+            trial.page = _page(planned.trajectory, out, g, seed)
+    for g in todo:
+        path = _trial_file(out, g, seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps(asdict(results[g]), indent=1) + "\n")
+    frame.unlink(missing_ok=True)
+    res.truth_path.unlink(missing_ok=True)
+    return [results[g] for g in geometries]
+
+
+def _simulate(traj_path: Path, truth_path: Path) -> dict[str, Any]:
+    """The physics outcome of one plan (``kpamctl simulate``), as a plain dict."""
+    from kpamctl.plan.trajectory import load_trajectory
+    from kpamctl.sim import simulate_plan
+
+    result = simulate_plan(load_trajectory(traj_path), truth_path)
+    d = result.to_dict() if hasattr(result, "to_dict") else asdict(result)
+    return {k: v for k, v in d.items() if isinstance(v, (bool, int, float, str, list, dict, type(None)))}
+
+
+def _page(traj, out: Path, geometry: str, seed: int) -> str:
+    """A viewer page for a failed trial (relative path), or "" when the viewer is not available."""
+    try:
+        from kpamctl.viz import write_page
+    except ImportError:
+        return ""
+    path = out / "pages" / f"{geometry}-{seed}.html"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        write_page(traj, path)
+    except KpamError:
+        return ""
+    return str(path.relative_to(out))
+
+
+# --- the campaign ----------------------------------------------------------------------------
+
+def _init_worker() -> None:
+    """One thread per worker process: the workers are the parallelism."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+
+
+def run_eval(spec_path: str | os.PathLike[str], instances: int, *, seed: int = 0, workers: int = 1,
+             out_dir: str | os.PathLike[str] = "eval", geometries: list[str] | None = None, physics: bool = False,
+             pages: bool = True, progress: bool = True, stream: TextIO | None = None) -> EvalSummary:
+    """Run ``instances`` trials from the test seed ``seed`` (offset into the test range) for each
+    geometry; returns the summary and writes DIR/summary.json and DIR/results.md."""
+    from kpamctl.perception.baselines import GEOMETRIES
+    from kpamctl.perception.progress import ProgressBar
+    from kpamctl.synth.splits import split_seeds
+
+    spec_path = str(spec_path)
+    geometries = list(geometries or ["completion"])
+    for g in geometries:
+        if g not in GEOMETRIES:
+            raise InputError(f"--geometry: unknown geometry '{g}'; choose from {', '.join(GEOMETRIES)}")
+    if len(set(geometries)) != len(geometries):
+        raise InputError("--geometry: each geometry once")
+    if physics:
+        try:
+            import kpamctl.sim  # noqa: F401
+        except ImportError as exc:
+            raise InputError(f"--physics needs the physics extra (pip install 'kpamctl[physics]'): {exc}") from None
+    task = _task(spec_path)  # validate before any work (exit 3 on a bad spec)
+    seeds = list(split_seeds("test", instances, seed))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bar = ProgressBar(f"eval {task.task}", len(seeds), enabled=progress, stream=stream, unit="trials")
+    by_seed: dict[int, list[TrialResult]] = {}
+
+    def tally(results: list[TrialResult]) -> None:
+        by_seed[results[0].seed] = results
+        ok = sum(r[0].success for r in by_seed.values())
+        bar.step(extra=f"success {ok}/{len(by_seed)}")
+
+    if workers <= 1:
+        for s in seeds:
+            tally(run_seed(spec_path, s, geometries, str(out), physics, pages))
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
+            futures = [pool.submit(run_seed, spec_path, s, geometries, str(out), physics, pages) for s in seeds]
+            for fut in futures:
+                tally(fut.result())
+    bar.close()
+    trials = {g: [by_seed[s][i] for s in seeds] for i, g in enumerate(geometries)}
+    rows = {g: summarise(trials[g]) for g in geometries}
+    summary = EvalSummary(task.task, len(seeds), geometries, rows, trials, out / "results.md", out / "summary.json")
+    write_atomic(summary.summary_path, json.dumps({
+        "task": task.task, "spec": spec_path, "n": len(seeds), "seeds": [seeds[0], seeds[-1]], "split": "test",
+        "geometries": geometries, "physics": physics, "rows": rows,
+    }, indent=2) + "\n")
+    write_atomic(summary.table_path, markdown(summary, spec_path, seed, workers))
+    return summary
+
+
+def summarise(trials: list[TrialResult]) -> dict[str, Any]:
+    """Counts by outcome (and execution sub-class), success rate, perception error, median times."""
+    n = len(trials)
+    count = {o: sum(t.outcome == o for t in trials) for o in OUTCOMES}
+    collision = sum(t.outcome == "execution failure" and t.reason.startswith("collision") for t in trials)
+    errs = [v for t in trials for v in t.kp_err_mm.values()]
+    plan_s = [t.times_s["plan"] for t in trials if "plan" in t.times_s]
+    perceive_s = [t.times_s["perceive"] for t in trials if "perceive" in t.times_s]
+    row: dict[str, Any] = {
+        "trials": n,
+        "successes": count["success"],
+        "success_rate": count["success"] / n if n else 0.0,
+        "grasp_failures": count["grasp failure"],
+        "planning_failures": count["planning failure"],
+        "execution_failures": count["execution failure"],
+        "collisions": collision,
+        "targets_missed": count["execution failure"] - collision,
+        "kp_mean_mm": float(np.mean(errs)) if errs else None,
+        "perceive_median_s": statistics.median(perceive_s) if perceive_s else None,
+        "plan_median_s": statistics.median(plan_s) if plan_s else None,
+        "physics_success_rate": None,
+    }
+    sims = [t.physics for t in trials if t.physics is not None]
+    if sims:
+        row["physics_success_rate"] = sum(bool(s.get("success")) for s in sims) / n
+        row["physics_successes"] = sum(bool(s.get("success")) for s in sims)
+    return row
+
+
+GEOMETRY_LABEL = {"completion": "kPAM-SC (keypoints + shape completion)", "none": "kPAM (keypoints only)",
+                  "template": "template registration"}
+
+
+def markdown(summary: EvalSummary, spec_path: str, seed: int, workers: int) -> str:
+    """The Table-II-style Markdown report, with the failed trials listed (and linked to pages)."""
+    physics = any(r.get("physics_success_rate") is not None for r in summary.rows.values())
+    lines = [f"# kpamctl eval — {summary.task}", "",
+             f"`kpamctl eval {spec_path} --instances {summary.n} --seed {seed} --workers {workers} "
+             + " ".join(f"--geometry {g}" for g in summary.geometries) + (" --physics" if physics else "") + "`", "",
+             "Never-seen instances from the synthetic world's test seed range; each judged against its true mesh "
+             "and keypoints (`kpamctl check --truth`).", ""]
+    head = ["geometry", "trials", "successes", "grasp failures", "planning failures",
+            "execution: collision", "execution: target missed", "keypoint error (mm, mean)", "plan time (s, median)"]
+    if physics:
+        head.insert(3, "physics successes")
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for g in summary.geometries:
+        r = summary.rows[g]
+        cells = [GEOMETRY_LABEL.get(g, g), str(r["trials"]), f"{r['successes']} ({100 * r['success_rate']:.0f}%)",
+                 str(r["grasp_failures"]), str(r["planning_failures"]), str(r["collisions"]), str(r["targets_missed"]),
+                 f"{r['kp_mean_mm']:.2f}" if r["kp_mean_mm"] is not None else "–",
+                 f"{r['plan_median_s']:.2f}" if r["plan_median_s"] is not None else "–"]
+        if physics:
+            cells.insert(3, f"{r.get('physics_successes', 0)} ({100 * (r['physics_success_rate'] or 0):.0f}%)")
+        lines.append("| " + " | ".join(cells) + " |")
+    failed = [t for g in summary.geometries for t in summary.trials[g] if not t.success]
+    if failed:
+        lines += ["", "## Failed trials", "", "| geometry | seed | outcome | why | page |", "|---|---|---|---|---|"]
+        for t in failed:
+            why = t.reason.replace("|", "/")[:160]
+            page = f"[view]({t.page})" if t.page else ""
+            lines.append(f"| {t.geometry} | {t.seed} | {t.outcome} | {why} | {page} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,119 @@
+"""Object models for the planner from one perception, by *which geometry* it carries.
+
+``kpamctl eval --geometry`` plans the same perceived frames three ways, so that the paper's claim —
+shape completion is what makes category-level plans physically feasible — stands in numbers:
+
+- ``completion`` (kPAM-SC): the learned keypoints and the completed geometry
+  (:func:`kpamctl.object_model.from_perception`);
+- ``none`` (kPAM): the learned keypoints only. The planner ignores the object's geometry: the
+  object it plans with is one voxel-sized cube at each keypoint (clearance, containment and
+  support see only those points). Grasps are still sampled on the *observed* voxels, as kPAM
+  planned its grasps on the raw point cloud;
+- ``template``: the learned keypoints and the geometry of the category's template instance posed by
+  ICP on the observation (:mod:`kpamctl.perception.template`), the pose-based representation the
+  paper argues against.
+
+Everything here comes from the frame and the networks; nothing reads ground truth.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from kpamctl.errors import InputError
+from kpamctl.geometry.convex import ConvexPiece
+from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
+from kpamctl.object_model import ObjectModel, from_perception
+
+GEOMETRIES = ("completion", "none", "template")
+"""The ``--geometry`` choices, kPAM-SC's own first."""
+
+
+def _keypoints(p) -> dict[str, np.ndarray]:
+    return {n: np.asarray(p.keypoints[i], dtype=float) for i, n in enumerate(p.keypoint_names)}
+
+
+def _errors(p) -> dict[str, float]:
+    return {n: float(p.expected_error[i]) for i, n in enumerate(p.keypoint_names)}
+
+
+def _world_grid(p, occupied_obs: np.ndarray) -> OccupancyGrid:
+    """A boolean N³ grid in the observation frame O → a world-axis occupancy grid (m)."""
+    from kpamctl.perception.resample import world_grid
+
+    obs = p.observation
+    grid, _ = world_grid(occupied_obs.astype(np.float32), obs.origin, obs.voxel_size, obs.T_world_obs, 0.5)
+    return grid
+
+
+def _cube(centre: np.ndarray, half: float) -> ConvexPiece:
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return ConvexPiece(centre + half * signs)
+
+
+def keypoints_only_object(p) -> ObjectModel:
+    """kPAM's representation: keypoints, no object geometry in planning (module docstring)."""
+    observed = _world_grid(p, p.observation.grid[0].astype(bool))
+    if not observed.occupancy.any():
+        raise InputError(f"{p.frame_path}: no observed voxel of the object to grasp")
+    keypoints = _keypoints(p)
+    half = p.observation.voxel_size / 2
+    pieces = [_cube(xyz, half) for xyz in keypoints.values()]
+    # the envelope against the scene: the voxels holding a keypoint, on the observed grid's lattice
+    env = np.zeros(observed.shape, bool)
+    for xyz in keypoints.values():
+        i = np.floor((xyz - observed.origin) / observed.voxel_size).astype(int)
+        if np.all(i >= 0) and np.all(i < observed.shape):
+            env[tuple(i)] = True
+    if not env.any():  # every keypoint outside the observed box: a one-voxel grid at the first one
+        first = next(iter(keypoints.values()))
+        envelope = OccupancyGrid(np.ones((1, 1, 1), bool), first - half, 2 * half)
+    else:
+        envelope = OccupancyGrid(env, observed.origin, observed.voxel_size)
+    return ObjectModel(p.category, keypoints, pieces, {}, [], observed, None, str(p.frame_path),
+                       expected_error=_errors(p), envelope=envelope)
+
+
+def template_object(p, seed: int = 0) -> ObjectModel:
+    """The learned keypoints with the template instance's geometry, posed by ICP (module docstring)."""
+    import open3d as o3d
+
+    from kpamctl.perception.template import fit_template, template_instance
+    from kpamctl.perception.observation import voxel_centres
+
+    obs = p.observation
+    fit = fit_template(p.category, obs.points_obs, seed)
+    inst = template_instance(p.category)
+    n = obs.grid.shape[-1]
+    centres = voxel_centres(obs.origin, obs.voxel_size, n).astype(np.float32)  # frame O
+
+    def inside(mesh) -> np.ndarray:
+        T = fit.T_obs_template
+        V = (np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(V), o3d.core.Tensor(np.asarray(mesh.triangles, np.uint32)))
+        return (scene.compute_occupancy(o3d.core.Tensor(centres)).numpy() > 0.5).reshape((n,) * 3)
+
+    walls, envelope = _world_grid(p, inside(inst.mesh)), _world_grid(p, inside(inst.envelope))
+    if not envelope.occupancy.any():
+        raise InputError(f"{p.frame_path}: the registered template covers no voxel")
+    if not walls.occupancy.any():
+        walls = envelope
+    return ObjectModel(p.category, _keypoints(p), exact_pieces(walls), {}, [], walls, None, str(p.frame_path),
+                       expected_error=_errors(p), envelope=envelope)
+
+
+BUILDERS: dict[str, Callable[..., ObjectModel]] = {
+    "completion": from_perception,
+    "none": keypoints_only_object,
+    "template": template_object,
+}
+
+
+def object_for(perception, geometry: str) -> ObjectModel:
+    """The object model of ``perception`` carrying ``geometry`` (one of :data:`GEOMETRIES`)."""
+    if geometry not in BUILDERS:
+        raise InputError(f"unknown geometry '{geometry}'; choose from {', '.join(GEOMETRIES)}")
+    return BUILDERS[geometry](perception)
