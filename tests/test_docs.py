@@ -12,7 +12,7 @@ from tests.conftest import REPO
 
 REFERENCE = (REPO / "docs" / "spec-reference.md").read_text(encoding="utf-8")
 TUTORIAL = (REPO / "docs" / "tutorial-add-a-task.md").read_text(encoding="utf-8")
-EXAMPLE = REPO / "docs" / "examples" / "mug_on_tray.yaml"
+EXAMPLE = REPO / "specs" / "mug_on_shelf.yaml"  # the tutorial writes the shipped fourth task
 
 
 def _section(heading: str) -> str:
@@ -49,12 +49,12 @@ def test_tutorial_snippets_are_in_the_example():
 
 def test_tutorial_error_messages_are_real(tmp_path, run_cli):
     text = EXAMPLE.read_text(encoding="utf-8")
-    text = text.replace("target: tray.top_center, offset: [0, 0, 0.012]", "target: tray.top, offset: [0, 0, 0.012]")
+    text = text.replace("target: shelf.board_center, offset: [0, 0, 0.012]", "target: shelf.board, offset: [0, 0, 0.012]")
     text = text.replace("to: top_center, target_axis", "to: top_centre, target_axis")
-    broken = tmp_path / "mug_on_tray.yaml"
+    broken = tmp_path / "mug_on_shelf.yaml"
     broken.write_text(text, encoding="utf-8")
     result = run_cli("validate", broken)
     assert result.code == 3
-    shown = [l.removeprefix("specs/mug_on_tray.yaml:") for l in TUTORIAL.splitlines() if l.startswith("specs/mug_on_tray.yaml:")]
+    shown = [l.removeprefix("specs/mug_on_shelf.yaml:") for l in TUTORIAL.splitlines() if l.startswith("specs/mug_on_shelf.yaml:")]
     got = [l.removeprefix(f"{broken}:") for l in result.err.splitlines() if l.startswith(str(broken))]
     assert got == shown
