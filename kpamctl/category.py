@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class Category:
@@ -12,6 +14,9 @@ class Category:
     name: str
     keypoints: dict[str, str]
     description: str
+    extent_m: tuple[float, float] = (0.0, float("inf"))
+    """Plausible range (m) of the largest horizontal dimension of the *observed* object (its points
+    seen in one frame, so at most the true size): outside it, the object is not of this category."""
 
 
 CATEGORIES: dict[str, Category] = {
@@ -23,6 +28,7 @@ CATEGORIES: dict[str, Category] = {
             "handle_center": "centre of the handle loop",
         },
         description="mugs: a body of revolution with one handle",
+        extent_m=(0.03, 0.20),  # bodies 6–13 cm across plus a handle of ≤ 4.5 cm
     ),
     "shoe": Category(
         name="shoe",
@@ -33,5 +39,23 @@ CATEGORIES: dict[str, Category] = {
             "tongue": "top of the tongue, front of the collar opening",
         },
         description="shoes: a sole outline with a lofted upper and a collar opening",
+        extent_m=(0.15, 0.36),  # 22–32 cm long; a view may foreshorten or clip a little
     ),
 }
+
+
+def horizontal_extent(points: np.ndarray) -> float:
+    """Largest horizontal dimension (m) of points (P×3, world, z up): the longer side of their
+    minimum-area bounding rectangle in x–y, over 5° steps of orientation."""
+    xy = np.asarray(points, dtype=float)[:, :2]
+    if len(xy) < 2:
+        return 0.0
+    xy = xy - xy.mean(axis=0)
+    best = np.inf, 0.0
+    for a in np.radians(np.arange(0.0, 90.0, 5.0)):
+        c, s = np.cos(a), np.sin(a)
+        u, v = xy @ np.array([c, s]), xy @ np.array([-s, c])
+        w, h = np.ptp(u), np.ptp(v)
+        if w * h < best[0]:
+            best = w * h, max(w, h)
+    return float(best[1])

@@ -190,5 +190,5 @@ def _mask(p: Path, data: dict[str, np.ndarray], hw: tuple[int, int]) -> tuple[np
     instance = int(inst.reshape(()))
     mask = mask.astype(np.int64)
     if not (mask == instance).any():
-        raise _fail(p, "instance", f"id {instance} does not occur in the mask")
+        raise _fail(p, "instance", f"no object: id {instance} does not occur in the mask")
     return mask, instance

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from kpamctl.category import CATEGORIES
-from kpamctl.errors import InputError
+from kpamctl.errors import FrameError, InputError
 from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.perception.frame import is_truth_path, load_frame
 from kpamctl.perception.meshing import marching_tetrahedra, sample_surface
@@ -84,6 +84,18 @@ class Perception:
         return marching_tetrahedra(self.prob_obs[c], self.thresholds[which], self.observation.origin + 0.5 * h, h)
 
 
+def _check_category_size(path, category: str, points_world: np.ndarray) -> None:
+    """FrameError when the segmented object's size rules out ``category`` (a wrong-category object
+    would otherwise get confident-looking keypoints of the wrong kind)."""
+    from kpamctl.category import horizontal_extent
+
+    lo, hi = CATEGORIES[category].extent_m
+    size = horizontal_extent(points_world)
+    if not lo <= size <= hi:
+        raise FrameError(f"{path}: the object found is {size * 100:.1f} cm across, but a {category} is "
+                         f"{lo * 100:.0f}–{hi * 100:.0f} cm: is it the right category (the spec says '{category}')?")
+
+
 def perceive(
     frame_path: str | os.PathLike[str],
     category: str,
@@ -120,6 +132,7 @@ def perceive(
     frame = load_frame(frame_path)
     lap("load_frame")
     seg = segment(frame, workspace)
+    _check_category_size(frame.path, category, seg.points_world)
     lap("segment")
     obs = observe(category, seg.points_world, seg.mask, frame.depth, frame.K, frame.T_world_camera, seg.support_z)
     lap("observation")
