@@ -102,13 +102,13 @@ def perception(tmp_path_factory):
 
 def test_keypoints_only_object_carries_the_keypoints_and_no_geometry(perception):
     obj = keypoints_only_object(perception)
-    assert len(obj.pieces) == len(obj.keypoints) == 3
-    for piece, xyz in zip(obj.pieces, obj.keypoints.values()):
-        assert np.allclose(piece.hull_vertices.mean(axis=0), xyz, atol=1e-9)
-        assert np.ptp(piece.hull_vertices, axis=0).max() <= perception.observation.voxel_size + 1e-12
+    assert set(obj.keypoints) == {"bottom_center", "top_center", "handle_center"}
+    (piece,) = obj.pieces  # one point-sized cube, at the lowest keypoint
+    assert np.allclose(piece.hull_vertices.mean(axis=0), obj.keypoints["bottom_center"], atol=1e-9)
+    assert np.ptp(piece.hull_vertices, axis=0).max() <= 0.001 + 1e-12
     # grasps come from what the camera saw: the observed voxels, fewer than the completed object's
     assert obj.occupancy.occupancy.sum() < perception.occupancy.occupancy.sum()
-    assert obj.envelope.occupancy.sum() <= 3
+    assert obj.envelope.occupancy.sum() == 1
 
 
 def test_template_object_is_a_posed_template_near_the_observation(perception):

@@ -6,8 +6,10 @@ shape completion is what makes category-level plans physically feasible — stan
 - ``completion`` (kPAM-SC): the learned keypoints and the completed geometry
   (:func:`kpamctl.object_model.from_perception`);
 - ``none`` (kPAM): the learned keypoints only. The planner ignores the object's geometry: the
-  object it plans with is one voxel-sized cube at each keypoint (clearance, containment and
-  support see only those points). Grasps are still sampled on the *observed* voxels, as kPAM
+  object it plans with is a 1 mm cube at its lowest keypoint (the point it stands on), so
+  clearance, containment and support see one point; the keypoints still state the target.
+  (Cubes at every keypoint would make, e.g., a mug's ``top_center`` an obstacle for the fingers
+  that straddle its rim — an artefact, not kPAM.) Grasps are still sampled on the *observed* voxels, as kPAM
   planned its grasps on the raw point cloud;
 - ``template``: the learned keypoints and the geometry of the category's template instance posed by
   ICP on the observation (:mod:`kpamctl.perception.template`), the pose-based representation the
@@ -28,6 +30,8 @@ from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
 from kpamctl.object_model import ObjectModel, from_perception
 
 GEOMETRIES = ("completion", "none", "template")
+KEYPOINT_CUBE = 0.001
+"""Edge (m) of the cube standing for each keypoint in the keypoints-only model: a point, for Coal."""
 """The ``--geometry`` choices, kPAM-SC's own first."""
 
 
@@ -59,19 +63,12 @@ def keypoints_only_object(p) -> ObjectModel:
     if not observed.occupancy.any():
         raise InputError(f"{p.frame_path}: no observed voxel of the object to grasp")
     keypoints = _keypoints(p)
-    half = p.observation.voxel_size / 2
-    pieces = [_cube(xyz, half) for xyz in keypoints.values()]
-    # the envelope against the scene: the voxels holding a keypoint, on the observed grid's lattice
-    env = np.zeros(observed.shape, bool)
-    for xyz in keypoints.values():
-        i = np.floor((xyz - observed.origin) / observed.voxel_size).astype(int)
-        if np.all(i >= 0) and np.all(i < observed.shape):
-            env[tuple(i)] = True
-    if not env.any():  # every keypoint outside the observed box: a one-voxel grid at the first one
-        first = next(iter(keypoints.values()))
-        envelope = OccupancyGrid(np.ones((1, 1, 1), bool), first - half, 2 * half)
-    else:
-        envelope = OccupancyGrid(env, observed.origin, observed.voxel_size)
+    half = KEYPOINT_CUBE / 2
+    lowest = min(keypoints.values(), key=lambda xyz: float(xyz[2]))
+    pieces = [_cube(lowest, half)]
+    # the envelope against the scene: the same point, one voxel of KEYPOINT_CUBE (the planner
+    # inflates envelopes by a voxel and a half: 1.5 mm here)
+    envelope = OccupancyGrid(np.ones((1, 1, 1), bool), lowest - half, KEYPOINT_CUBE)
     return ObjectModel(p.category, keypoints, pieces, {}, [], observed, None, str(p.frame_path),
                        expected_error=_errors(p), envelope=envelope)
 
