@@ -10,7 +10,8 @@ the product path never does this; perception provides the object there.
 Success: the plan exists, the dense re-check (``kpamctl check``'s) passes, and every place
 constraint holds within its tolerance for the carried keypoints and geometry. Prints one line per
 instance, the time split, and as its last line
-``task=… n=… success=… median_s=… p90_s=…``.
+``task=… n=… success=… median_s=… p90_s=… worst_timing_ratio=…`` (the timing check's worst
+velocity or acceleration ratio to its limit over every joint of every plan; ≤ 1 holds them all).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ from kpamctl.geometry.distance import CollisionWorld  # noqa: E402
 from kpamctl.geometry.scene_bodies import scene_bodies  # noqa: E402
 from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces  # noqa: E402
 from kpamctl.object_model import ObjectModel  # noqa: E402
-from kpamctl.plan.planner import plan  # noqa: E402
+from kpamctl.errors import PreflightError  # noqa: E402
+from kpamctl.plan.planner import PlanReport, PlanResult, plan  # noqa: E402
 from kpamctl.robot.model import load_robot  # noqa: E402
 from kpamctl.spec.validate import load_task  # noqa: E402
 from kpamctl.synth.instance import make_instance, solid_occupancy  # noqa: E402
@@ -74,11 +76,17 @@ def main() -> None:
     world = CollisionWorld(robot, scene_bodies(task))
     rng = np.random.default_rng(args.seed_offset)
     times, splits, ok = [], {}, 0
+    worst_timing = 0.0  # worst velocity/acceleration ratio to its limit over every joint of every plan
     for i, seed in enumerate(split_seeds("test", args.n, args.seed_offset)):
         obj = truth_object(task, task.category, seed, rng)
         t = time.perf_counter()
-        result = plan(task, obj)
+        try:
+            result = plan(task, obj)
+        except PreflightError as exc:
+            result = PlanResult(None, PlanReport(status="preflight_failed", message=str(exc)))
         elapsed = time.perf_counter() - t
+        if result.trajectory is not None:
+            worst_timing = max(worst_timing, result.report.timing["worst_ratio"])
         times.append(elapsed)
         for k, v in result.report.times.items():
             splits.setdefault(k, []).append(v)
@@ -101,7 +109,8 @@ def main() -> None:
     print(f"median split (s): {split_txt}")
     times.sort()
     p90 = times[min(n - 1, int(np.ceil(0.9 * n)) - 1)]
-    print(f"task={args.task} n={n} success={ok / n:.3f} median_s={statistics.median(times):.3f} p90_s={p90:.3f}")
+    print(f"task={args.task} n={n} success={ok / n:.3f} median_s={statistics.median(times):.3f} p90_s={p90:.3f} "
+          f"worst_timing_ratio={worst_timing:.4f}")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ app = typer.Typer(
     name="kpamctl",
     help="Plan robot trajectories that move a never-seen object of a known category to a target "
     "stated by keypoints, from one RGBD frame (kPAM-SC). Exit codes: 0 ok, 1 internal error, "
-    "2 usage error, 3 invalid spec or input file, 4 no feasible plan.",
+    "2 usage error, 3 invalid spec or input file, 4 no feasible plan, 5 a replay that does not reproduce.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -231,19 +231,42 @@ def plan(
     output: Annotated[Path, typer.Option("-o", "--output", help="Where to write trajectory.json.")] = Path("trajectory.json"),
     save_qp: Annotated[Optional[Path], typer.Option("--save-qp", help="On failure, save the last QP (.npz) for inspection.")] = None,
     format: Annotated[OutputFormat, typer.Option("--format", help="text: a status line per stage; json: the report.")] = OutputFormat.text,
+    viz: Annotated[Optional[Path], typer.Option("--viz", help="Also write a self-contained HTML viewer of the plan (see `kpamctl view`).")] = None,
+    png: Annotated[Optional[Path], typer.Option("--png", help="Also write a PNG picture of the final configuration.")] = None,
+    report_file: Annotated[Optional[Path], typer.Option("--report", help="Write the full report (JSON): failures with knot, amount, pair and hint; timing ratios.")] = None,
+    bundle: Annotated[Optional[Path], typer.Option("--bundle", help="Save everything needed to reproduce this run (.kpam.zip; see `kpamctl replay`).")] = None,
+    seed_trajectory: Annotated[Optional[Path], typer.Option("--seed-trajectory", help="Warm-start from a previous trajectory.json, or JSON/CSV joint rows (rad).")] = None,
+    restarts: Annotated[int, typer.Option("--restarts", min=1, help="Plan from this many initial paths; keep the feasible one of least cost.")] = 1,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes for --restarts.")] = 1,
 ) -> None:
     """Plan a pick-and-place trajectory for SPEC and an object model; exit 4 when no feasible plan exists."""
     import time
 
     from kpamctl.object_model import load_object
-    from kpamctl.plan.planner import plan as run_plan
     from kpamctl.plan.trajectory import save_trajectory
     from kpamctl.spec.validate import load_task
 
     if (object is None) == (rgbd is None):
         raise typer.BadParameter("give either --object OBJ (an object file) or --rgbd FRAME (perception runs first)", param_hint="--object/--rgbd")
+    from kpamctl.bundle import RunRecord
+    from kpamctl.errors import PreflightError
+    from kpamctl.plan.preflight import check_start
+    from kpamctl.plan.seeds import plan_restarts, seed_rows
+
     t = time.perf_counter()
     task = load_task(spec)
+    command = {"command": "plan", "spec": spec, "object": object, "rgbd": rgbd, "output": output,
+               "seed_trajectory": seed_trajectory, "restarts": restarts, "workers": workers}
+    run = RunRecord(task, command, frame_file=rgbd, object_file=object, seed_file=seed_trajectory, restarts=restarts, workers=workers)
+    try:
+        check_start(task)  # before perception: a start outside the joint limits needs no frame
+    except PreflightError as exc:
+        _preflight_failed(exc, run, report_file, bundle)
+    run.seed = seed_rows(task, seed_trajectory)
+    from kpamctl.viz import check_output
+
+    check_output(viz, "--viz")
+    check_output(png, "--png")
     if rgbd is not None:
         from kpamctl.object_model import from_perception
         from kpamctl.perception.perceive import perceive as run_perceive
@@ -254,8 +277,15 @@ def plan(
     else:
         obj = load_object(object)
     load_s = time.perf_counter() - t
-    result = run_plan(task, obj, save_qp=save_qp)
-    report = result.report
+    run.obj = obj
+    try:
+        result = plan_restarts(task, obj, restarts=restarts, workers=workers, save_qp=save_qp, seed_path=run.seed)
+    except PreflightError as exc:
+        _preflight_failed(exc, run, report_file, bundle)
+    run.result, report = result, result.report
+    _write_report_and_bundle(run, report_file, bundle)
+    for note in report.notes:
+        typer.echo(f"note: {note}", err=True)
     if format is OutputFormat.json:
         typer.echo(json.dumps(report.to_dict(), indent=2))
     else:
@@ -266,18 +296,34 @@ def plan(
         typer.echo(f"status    {report.status} after {report.sqp_iterations} SQP iterations, {report.grasps_tried} grasp(s) tried"
                    + (f", route {report.route}" if report.route else ""))
     if result.trajectory is None:
+        from kpamctl.plan.hints import summary
+
         typer.echo(f"no feasible plan: {report.message}", err=True)
-        for name in report.violated:
+        for name in report.violated if not report.failures else ():
             typer.echo(f"  violated: {name} (residual {report.residuals.get(name, float('nan')):.4g})", err=True)
+        for line in summary(report.failures):
+            typer.echo(f"  violated: {line}", err=True)
+        if report.failures and report_file is None:
+            typer.echo(f"  ({len(report.failures)} failure(s) in all; --report FILE writes every one as JSON)", err=True)
         if save_qp is not None:
             typer.echo(f"  last QP saved to {save_qp}", err=True)
         raise typer.Exit(ExitCode.INFEASIBLE)
+    if rgbd is not None:
+        from kpamctl.plan.embed import add_observed_points
+
+        add_observed_points(result.trajectory.embedded, perceived.observation.to_world(perceived.observation.points_obs))
     save_trajectory(result.trajectory, output)
     if format is OutputFormat.text:
         mc = report.min_clearance
         if mc:
             typer.echo(f"clearance {mc['distance']:+.4f} m minimum at knot {mc['knot']} ({mc['pair'][0]} vs {mc['pair'][1]})")
         typer.echo(f"wrote {output}")
+    if viz is not None or png is not None:
+        from kpamctl.viz import write_pictures
+
+        for written in write_pictures(result.trajectory, page=viz, png=png, source=output):
+            if format is OutputFormat.text:
+                typer.echo(f"wrote {written}")
 
 
 @app.command()
@@ -290,7 +336,10 @@ def check(
     format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
 ) -> None:
     """Re-check a trajectory densely against the scene: minimum clearance per pair; exit 4 on any violation."""
+    import math
+
     from kpamctl.eval.dense_check import check_files
+    from kpamctl.grasp.contact import FRICTION_CONE
 
     report, task = check_files(trajectory, spec, object, step, truth_path=truth)
     if format is OutputFormat.json:
@@ -298,6 +347,7 @@ def check(
             "ok": report.ok, "states": report.states, "min_clearance": task.min_clearance,
             "pairs": [{"a": p.a, "b": p.b, "distance": p.distance, "required": p.required, "t": p.t} for p in report.pairs],
             "place": report.place, "grasp": report.grasp,
+            "grasp_angle_deg": None if report.grasp_angle is None else math.degrees(report.grasp_angle),
         }, indent=2))
     else:
         typer.echo(f"checked {report.states} states (≤ {step * 100:g} cm apart) against {task.file.name}, clearance {task.min_clearance:g} m")
@@ -308,6 +358,9 @@ def check(
             typer.echo(f"  place {label}: {'holds' if holds else 'VIOLATED'} for the true keypoints")
         for finger, d in report.grasp.items():
             typer.echo(f"  grasp {finger}: {d:+.4f} m from the true object when closed")
+        if report.grasp_angle is not None:
+            typer.echo(f"  grasp contacts: {math.degrees(report.grasp_angle):.1f}° off antipodal on the true surface "
+                       f"(friction cone {math.degrees(FRICTION_CONE):.1f}°)")
         low = report.minimum
         if not report.grasp_ok:
             typer.echo("the grasp does not close on the true object", err=True)
@@ -320,6 +373,19 @@ def check(
             typer.echo(f"{len(report.violations)} pair(s) violate the clearance; closest {low.a} vs {low.b}: {low.distance:+.4f} m", err=True)
     if not report.ok:
         raise typer.Exit(ExitCode.INFEASIBLE)
+
+
+@app.command()
+def view(
+    trajectory: Annotated[Path, typer.Argument(help="trajectory.json to look at.", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="HTML page to write (self-contained, works offline).")] = Path("plan.html"),
+    png: Annotated[Optional[Path], typer.Option("--png", help="Also write a PNG picture of the final configuration.")] = None,
+) -> None:
+    """Write a self-contained HTML viewer of a trajectory: scene, robot over time, object, keypoints, clearance."""
+    from kpamctl.viz import view_file
+
+    for written in view_file(trajectory, output, png=png):
+        typer.echo(f"wrote {written}")
 
 
 @app.command("eval")
@@ -345,6 +411,95 @@ def eval_cmd(
                    + (f"  physics {r['physics_successes']}/{r['trials']}" if r.get("physics_success_rate") is not None else ""))
     typer.echo(f"wrote {summary.table_path} and {summary.summary_path}")
     typer.echo(summary.last_line())
+
+
+@app.command()
+def replay(
+    bundle: Annotated[Path, typer.Argument(help="A .kpam.zip from `kpamctl plan --bundle`.", show_default=False)],
+    output: Annotated[Optional[Path], typer.Option("-o", "--output", help="Also write the replayed trajectory.json.")] = None,
+    no_perception: Annotated[bool, typer.Option("--no-perception", help="Do not rerun perception on a bundled frame.")] = False,
+    format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
+) -> None:
+    """Rerun a bundled plan and say whether it reproduces (to 1e-9); exit 5 when it does not."""
+    from kpamctl.bundle import replay_bundle
+    from kpamctl.errors import ReplayMismatch
+    from kpamctl.plan.trajectory import save_trajectory
+
+    result = replay_bundle(bundle, perception=not no_perception)
+    if output is not None and result.trajectory is not None:
+        save_trajectory(result.trajectory, output)
+    if format is OutputFormat.json:
+        typer.echo(json.dumps(result.to_dict(), indent=2, default=str))
+    else:
+        for note in result.notes:
+            typer.echo(f"note: {note}")
+        if result.perception:
+            p = result.perception
+            typer.echo(f"perception {'reproduces' if p['reproduced'] else 'differs'}: keypoints within {p['keypoints_max_m']:.2g} m, "
+                       f"voxels differing {p['voxels_differing']}")
+        diff = ", ".join(f"{k} {v:.2g}" for k, v in result.max_difference.items())
+        typer.echo(f"replayed: {result.status} (recorded {result.recorded_status})" + (f"; largest differences {diff}" if diff else ""))
+    if not result.identical:
+        raise ReplayMismatch(f"{bundle}: the replay does not reproduce the recorded result")
+    if format is OutputFormat.text:
+        typer.echo("identical: the replay reproduces the recorded result" + (" to 1e-9" if result.max_difference else ""))
+
+
+def _write_report_and_bundle(run, report_file: Path | None, bundle: Path | None) -> None:
+    """``plan --report`` (the full report as JSON) and ``--bundle`` (see kpamctl.bundle)."""
+    from kpamctl.bundle import write_bundle
+    from kpamctl.fileio import write_atomic
+
+    if report_file is not None:
+        payload = run.error.to_dict() if run.error is not None else run.result.report.to_dict()
+        write_atomic(report_file, json.dumps(payload, indent=2, default=str) + "\n")
+    if bundle is not None:
+        write_bundle(bundle, run)
+
+
+def _preflight_failed(exc, run, report_file: Path | None, bundle: Path | None) -> None:
+    """A pre-flight check stopped ``plan``: a short summary, the report and bundle; exit 4."""
+    run.error = exc
+    _write_report_and_bundle(run, report_file, bundle)
+    _echo(f"no feasible plan (pre-flight check '{exc.check}'): {exc}", err=True)
+    if exc.term:
+        _echo(f"  violated: {exc.term}", err=True)
+    if exc.hint:
+        _echo(f"  hint: {exc.hint}", err=True)
+    raise typer.Exit(ExitCode.INFEASIBLE)
+
+
+@app.command()
+def simulate(
+    trajectory: Annotated[Path, typer.Argument(help="trajectory.json to execute.", show_default=False)],
+    truth: Annotated[Path, typer.Option("--truth", help="The synthetic frame's .truth.npz: the true object to execute against.", show_default=False)],
+    spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec (default: the one embedded in the trajectory).")] = None,
+    video: Annotated[Optional[Path], typer.Option("--video", help="Write a video (.mp4 needs imageio-ffmpeg, .gif needs Pillow); rendered headless with EGL.")] = None,
+    frames: Annotated[Optional[Path], typer.Option("--frames", help="Write PNG frames into this folder (rendered headless with EGL).")] = None,
+    grip_force: Annotated[Optional[float], typer.Option("--grip-force", min=0.1, help="Gripper clamping force, newtons (default 40).")] = None,
+    format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
+) -> None:
+    """Execute a plan in MuJoCo against the true object: where it lands, slip, scene contacts; exit 4 on a physics failure."""
+    from kpamctl.errors import InputError
+
+    try:
+        from kpamctl.sim import SimOptions, simulate_plan
+        from kpamctl.sim.report import text_lines
+        from kpamctl.sim.simulate import spec_of
+    except ImportError as exc:
+        raise InputError(f"simulate needs the physics extra (pip install 'kpamctl[physics]'): {exc}") from None
+    from kpamctl.plan.trajectory import load_trajectory
+
+    traj = load_trajectory(trajectory)
+    result = simulate_plan(traj, truth, video=video, frames=frames, spec=spec_of(traj, trajectory, spec),
+                           options=SimOptions(grip_force=grip_force))
+    if format is OutputFormat.json:
+        typer.echo(json.dumps(result.to_dict(), indent=2))
+    else:
+        for line in text_lines(result, str(trajectory), str(truth)):
+            typer.echo(line)
+    if not result.success:
+        raise typer.Exit(ExitCode.INFEASIBLE)
 
 
 def _report(exc: KpamError) -> None:

@@ -1,7 +1,8 @@
 """Errors kpamctl raises on purpose, each with the process exit code the CLI maps it to.
 
 Exit codes (documented in README.md and used by every command):
-0 ok, 1 internal error, 2 usage error, 3 invalid spec or input file, 4 no feasible plan.
+0 ok, 1 internal error, 2 usage error, 3 invalid spec or input file, 4 no feasible plan,
+5 a replayed run did not reproduce its bundle (``kpamctl replay``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ class ExitCode(IntEnum):
     USAGE = 2
     INVALID_INPUT = 3
     INFEASIBLE = 4
+    REPLAY_DIFFERS = 5
 
 
 @dataclass(frozen=True)
@@ -74,3 +76,29 @@ class PlanningFailed(KpamError):
     """No feasible plan was found (or the problem is infeasible before optimising)."""
 
     exit_code = ExitCode.INFEASIBLE
+
+
+class PreflightError(PlanningFailed):
+    """A pre-flight check proved the task infeasible before any optimisation (exit 4).
+
+    ``check`` names the check (``start_limits``, ``start_collision``, ``reach``, ``container``,
+    ``grasp``), ``hint`` says what to change, ``term`` is the spec term it concerns (its label,
+    e.g. ``containment $.place.constraints[2]``) or empty, ``details`` the measured numbers (SI units)."""
+
+    def __init__(self, check: str, message: str, *, hint: str = "", term: str = "", details: dict | None = None):
+        self.check, self.message, self.hint, self.term = check, message, hint, term
+        self.details = dict(details or {})
+        super().__init__(check, message)  # both, so that it pickles (restarts in worker processes)
+
+    def __str__(self) -> str:
+        return self.message
+
+    def to_dict(self) -> dict:
+        return {"status": "preflight_failed", "check": self.check, "message": str(self), "hint": self.hint,
+                "term": self.term, "details": self.details}
+
+
+class ReplayMismatch(KpamError):
+    """``kpamctl replay``: the rerun did not reproduce the bundled result (exit 5)."""
+
+    exit_code = ExitCode.REPLAY_DIFFERS

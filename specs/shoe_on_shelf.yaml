@@ -15,24 +15,47 @@ scene:
     shelf: {width: 0.50, depth: 0.32, boards: [0.12], board_thickness: 0.02, side_height: 0.30}
     pose: {xyz: [0.62, 0.38, 0.0]}
 
-workspace: {min: [0.45, -0.35, 0.0], max: [0.75, 0.05, 0.20]}
+# where shoes start: a shoe reaches up to 0.17 m from its centre, so centres stay at y ≤ -0.05 to keep
+# it clear of the shelf's near side wall (y = 0.12 to 0.14); x ≤ 0.72 keeps the heel within reach
+workspace: {min: [0.45, -0.32, 0.0], max: [0.72, -0.05, 0.20]}
 
 grasp: {approach: top_down, pregrasp_offset: 0.10}
 
 place:
-  approach: {direction: [0, 0, -1], distance: 0.06}
+  # lower onto the board from 20 cm above: the transfer then carries the shoe over the shelf's 0.30 m
+  # side wall with room for a perceived shoe up to ~1 cm shorter than the true one
+  approach: {direction: [0, 0, -1], distance: 0.20}
   constraints:
-    # sole on the board: lowest point of the shoe within 2 cm above it (clearance keeps 1 cm)
-    - {type: support, plane: shelf.board_center, tolerance: 0.02}
+    # sole on the board: lowest point of the shoe within 3 cm above it, released from there (the
+    # clearance keeps it at least 1 cm off; the support cost below brings it down towards that; the
+    # true sole of a perceived shoe turned onto the board lands up to ~5 mm off the planned one)
+    - {type: support, plane: shelf.board_center, tolerance: 0.03}
     # heel-to-toe along the shelf (+y), level
     - {type: keypoint_axis_alignment, from: heel_bottom, to: toe, target_axis: [0, 1, 0], tolerance_deg: 10}
-    # upright: heel counter above the heel
-    - {type: keypoint_axis_alignment, from: heel_bottom, to: heel_top, target_axis: [0, 0, 1], tolerance_deg: 35}
+    # upright: heel counter above the heel (it leans 6-10° forward on a shoe standing flat; 35° let the
+    # plan roll the shoe a quarter onto its side, and tilt the hand so far that the straight line
+    # down onto the board ran out of wrist)
+    - {type: keypoint_axis_alignment, from: heel_bottom, to: heel_top, target_axis: [0, 0, 1], tolerance_deg: 20}
+    # over the board, not beside it (the support plane has no edges): heel and toe within 6 cm of
+    # the board's centre line (board 32 cm deep, a shoe at most 13 cm wide)
+    - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [1, 0, 0], tolerance: 0.06}
+    - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [1, 0, 0], tolerance: 0.06}
   costs:
-    # centred on the board: heel and toe on the board's centre line (x-z plane of the board)
+    # as low as the clearance allows: without it the place drifts up to the tolerance's edge (towards
+    # the start configuration the solver is regularised to), where a perceived sole a few
+    # millimetres off the true one misses it
+    - {type: support, plane: shelf.board_center, weight: 10.0}
+    # heel-to-toe straight along the shelf: aim inside the 10° bound, not at its edge (perceived
+    # keypoints are a few millimetres off: a degree or so over a shoe's length)
+    - {type: keypoint_axis_alignment, from: heel_bottom, to: toe, target_axis: [0, 1, 0], weight: 1.0}
+    # centred on the board: heel and toe on the board's centre line (its y-z plane) ...
     - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [1, 0, 0], weight: 1.0}
     - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [1, 0, 0], weight: 1.0}
+    # ... and heel and toe equally far either side of its middle (its x-z plane): the shoe centred
+    # along the board, clear of both side walls (pulling the heel alone to the middle pushed the toe
+    # into the far wall)
     - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 0.5}
+    - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 0.5}
 
 clearance: {min_distance: 0.01}
 trajectory: {knots: 30, profile: sqp_default}

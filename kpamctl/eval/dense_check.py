@@ -53,6 +53,9 @@ class CheckReport:
     pairs: list[PairClearance] = field(default_factory=list)
     place: dict[str, bool] = field(default_factory=dict)
     grasp: dict[str, float] = field(default_factory=dict)
+    grasp_angle: float | None = None
+    """rad: with the true mesh, the worse pad contact's angle between its surface normal and the
+    closing line (kpamctl.grasp.contact); it must be inside the friction cone."""
 
     @property
     def violations(self) -> list[PairClearance]:
@@ -63,7 +66,9 @@ class CheckReport:
         """Both fingers reach the true object when closing (a finger closed onto the perceived
         width that overlaps the true wall would stop on it: contact); that the open fingers came in
         around it without touching is the dense check's."""
-        return all(d <= GRASP_TOUCH for d in self.grasp.values())
+        from kpamctl.grasp.contact import FRICTION_CONE
+
+        return all(d <= GRASP_TOUCH for d in self.grasp.values()) and (self.grasp_angle is None or self.grasp_angle <= FRICTION_CONE)
 
     @property
     def ok(self) -> bool:
@@ -246,6 +251,8 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
 
         report.place = place_results(spec, traj, truth, world)
         report.grasp = grasp_on_object(world, traj, bodies)
+        if truth.mesh is not None:
+            report.grasp_angle = grasp_angle_on_mesh(world, traj, truth.mesh)
     return report, spec
 
 
@@ -289,3 +296,19 @@ def grasp_on_object(world: CollisionWorld, traj: Trajectory, bodies: tuple[Body,
             out[row.a] = min(out.get(row.a, np.inf), row.distance)
     fingers = [lbl for lbl in world.hand_labels if "finger" in lbl]
     return {f: float(out.get(f, np.inf)) for f in sorted(fingers)}
+
+
+def grasp_angle_on_mesh(world: CollisionWorld, traj: Trajectory, mesh: tuple[np.ndarray, np.ndarray]) -> float:
+    """The worse pad contact's angle (rad) to the closing line when the gripper closes at the grasp
+    on the (true) mesh ``(vertices, triangles)`` at rest in the world; inf when a pad meets no
+    surface facing it, or the trajectory has no grasp."""
+    from kpamctl.grasp.contact import closing_angle
+    from kpamctl.grasp.hand import Hand
+
+    modes = knot_modes(traj)
+    held = [i for i, m in enumerate(modes) if m == "held"]
+    if not held or held[0] == 0:
+        return float("inf")
+    closed, before = traj.knots[held[0]], traj.knots[held[0] - 1]
+    T = world.robot.frame_pose(closed.q, world.robot.ee_frame_id, closed.gripper)
+    return closing_angle(mesh, T, Hand(world.robot), max(before.gripper, closed.gripper))

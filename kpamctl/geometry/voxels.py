@@ -147,6 +147,20 @@ def below_support(grid: OccupancyGrid, up_axis: int = 2) -> np.ndarray:
     return out
 
 
+def near_points(grid: OccupancyGrid, points: np.ndarray, radius: float) -> np.ndarray:
+    """Voxels whose centres lie within ``radius`` metres of any of ``points`` (K×3, grid frame)
+    (bool, grid-shaped): e.g. where an inflated cover must stay exact around a keypoint."""
+    out = np.zeros(grid.shape, dtype=bool)
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if not len(pts) or radius <= 0.0:
+        return out
+    axes = [grid.origin[a] + (np.arange(grid.shape[a]) + 0.5) * grid.voxel_size for a in range(3)]
+    for p in pts:
+        d2 = sum(np.square(ax - c).reshape([-1 if a == i else 1 for i in range(3)]) for a, (ax, c) in enumerate(zip(axes, p)))
+        out |= d2 <= radius * radius
+    return out
+
+
 class GridPieces(NamedTuple):
     """Result of :func:`decompose_grid`.
 

@@ -1,7 +1,8 @@
 """What a trajectory file carries so it can be re-checked alone: the spec's text and the object.
 
 The object is stored compactly: category, keypoints, and either its occupancy grid (bit-packed,
-base64) or its convex pieces' vertices.
+base64; with the collision envelope the scene was checked against, when perception gave one) or its
+convex pieces' vertices; from an RGBD frame also up to 3000 observed points (for the viewer).
 """
 
 from __future__ import annotations
@@ -22,13 +23,9 @@ def embed(task: TaskSpec, obj: ObjectModel) -> dict[str, Any]:
     """The ``embedded`` section of a trajectory file."""
     o: dict[str, Any] = {"category": obj.category, "keypoints": {k: np.asarray(v).tolist() for k, v in obj.keypoints.items()}}
     if obj.occupancy is not None:
-        occ = obj.occupancy.occupancy.astype(bool)
-        o["occupancy"] = {
-            "shape": list(occ.shape),
-            "origin": obj.occupancy.origin.tolist(),
-            "voxel_size": obj.occupancy.voxel_size,
-            "bits": base64.b64encode(np.packbits(occ.ravel())).decode("ascii"),
-        }
+        o["occupancy"] = _packed(obj.occupancy)
+        if obj.envelope is not None and obj.envelope is not obj.occupancy:
+            o["envelope"] = _packed(obj.envelope)  # what the scene was checked against (openings capped)
     else:
         o["pieces"] = [p.hull_vertices.tolist() for p in obj.pieces]
     return {"spec_file": str(task.file), "spec_yaml": Path(task.file).read_text(encoding="utf-8"), "object": o}
@@ -38,10 +35,38 @@ def embedded_object(data: dict[str, Any]) -> ObjectModel:
     """The object model back from an ``embedded.object`` section."""
     keypoints = {k: np.asarray(v, dtype=float) for k, v in data["keypoints"].items()}
     if "occupancy" in data:
-        g = data["occupancy"]
-        n = int(np.prod(g["shape"]))
-        bits = np.unpackbits(np.frombuffer(base64.b64decode(g["bits"]), dtype=np.uint8))[:n]
-        grid = OccupancyGrid(bits.reshape(g["shape"]).astype(bool), np.asarray(g["origin"], float), float(g["voxel_size"]))
-        return ObjectModel(data["category"], keypoints, exact_pieces(grid), occupancy=grid, source="embedded")
+        grid = _unpacked(data["occupancy"])
+        envelope = _unpacked(data["envelope"]) if "envelope" in data else None
+        return ObjectModel(data["category"], keypoints, exact_pieces(grid), occupancy=grid, source="embedded", envelope=envelope)
     pieces = [ConvexPiece(np.asarray(v, float), name=f"piece{i}") for i, v in enumerate(data["pieces"])]
     return ObjectModel(data["category"], keypoints, pieces, source="embedded")
+
+
+MAX_OBSERVED_POINTS = 3000
+"""At most this many observed points travel in a trajectory file (for the viewer)."""
+
+
+def add_observed_points(embedded: dict[str, Any], points: np.ndarray, max_points: int = MAX_OBSERVED_POINTS) -> None:
+    """Put the frame's observed object points (N×3, world, m) into ``embedded.object`` as
+    ``observed_points``: an evenly spread subset of at most ``max_points``, rounded to 0.1 mm."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if len(pts) > max_points:
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).round().astype(int)]
+    embedded.setdefault("object", {})["observed_points"] = np.round(pts, 4).tolist()
+
+
+def _packed(grid: OccupancyGrid) -> dict[str, Any]:
+    occ = grid.occupancy.astype(bool)
+    return {
+        "shape": list(occ.shape),
+        "origin": grid.origin.tolist(),
+        "voxel_size": grid.voxel_size,
+        "bits": base64.b64encode(np.packbits(occ.ravel())).decode("ascii"),
+    }
+
+
+def _unpacked(g: dict[str, Any]) -> OccupancyGrid:
+    n = int(np.prod(g["shape"]))
+    bits = np.unpackbits(np.frombuffer(base64.b64decode(g["bits"]), dtype=np.uint8))[:n]
+    return OccupancyGrid(bits.reshape(g["shape"]).astype(bool), np.asarray(g["origin"], float), float(g["voxel_size"]))

@@ -2,13 +2,16 @@
 optimisation, solved over the robot's joints so reachability and clearance come with it).
 
 Seeds: the object moved so a constrained keypoint lands on its target, turned about the vertical
-by several yaws; each seed's tool pose is solved by IK, then the one-knot SQP (spec terms +
-clearance against the scene at the place knot + joint limits) refines it.
+by several yaws; each yaw is then refined by kPAM's keypoint step alone (the object's translation
+and yaw, no robot) towards the centre of the spec's keypoint constraints, so that e.g. a handle
+ends across the peg it must go over. Each seed's tool pose is solved by IK, then the one-knot SQP
+(spec terms + clearance against the scene at the place knot + joint limits) refines it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -17,10 +20,12 @@ from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.optim.problem import LinearConstraints, Linearization
 from kpamctl.optim.sqp import SQPResult, solve_sqp
 from kpamctl.plan.held import HeldKnot
-from kpamctl.plan.problem import CLEARANCE_BUFFER
+from kpamctl.plan.layout import make_layout
+from kpamctl.plan.problem import MAX_JOINT_STEP, planning_clearance
 from kpamctl.robot.ik import solve_ik
 from kpamctl.robot.model import RobotModel
-from kpamctl.spec.model import TaskSpec
+from kpamctl.spec.model import TaskSpec, TermSpec
+from kpamctl.plan.aim import aim_terms
 from kpamctl.terms import TERM_TYPES
 from kpamctl.transforms import make_transform, rotation_rpy
 
@@ -45,6 +50,7 @@ class PlaceProblem:
         self.c = -2 * regularize * np.asarray(q_ref, dtype=float)
         self.linear = LinearConstraints(robot.lower.copy(), robot.upper.copy())
         self.terms = [TERM_TYPES[t.type](t, task) for t in (*task.constraints, *task.costs)]
+        self.aims = aim_terms(task)
         self.margin = task.query_margin
         self.kin = robot.kinematics()
 
@@ -56,7 +62,7 @@ class PlaceProblem:
     def linearize(self, x: np.ndarray) -> Linearization:
         knot = self.knot(x)
         res_v, res_j, g_v, g_j, labels = [], [], [], [], []
-        for term in self.terms:
+        for term in (*self.terms, *self.aims):
             rows = term.evaluate(knot)
             if rows.kind == "cost":
                 res_v.append(rows.values)
@@ -66,7 +72,7 @@ class PlaceProblem:
                 g_j.append(rows.jac)
                 labels += [term.label] * len(rows.values)
         for row in knot.distances():
-            g_v.append([self.task.required_clearance(row.a, row.b, True) + CLEARANCE_BUFFER - row.distance])
+            g_v.append([planning_clearance(self.task, row.a, row.b, True) - row.distance])
             g_j.append(-row.jac[None])
             labels.append("clearance")
         n = self.n
@@ -130,23 +136,154 @@ def place_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], T_world_grasp:
     return seeds
 
 
+class PoseKnot:
+    """The object moved rigidly by ``X`` (4×4, world; no robot), as a :class:`PlaceKnot` whose four
+    variables are a world translation (m) and a turn about the vertical through ``pivot`` (rad):
+    what kPAM's keypoint step sees. Scene distances are not part of it (none are returned)."""
+
+    nq = 4
+
+    def __init__(self, task: TaskSpec, X: np.ndarray, keypoints: dict[str, np.ndarray], hull: np.ndarray,
+                 pivot: np.ndarray, R_world_grasp: np.ndarray):
+        self.task, self.X, self.hull, self.pivot = task, X, hull, pivot
+        self._keypoints, self._R_grasp = keypoints, R_world_grasp
+        self.keypoint_errors: dict[str, float] = {}
+
+    def points(self, p_object: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        P = np.atleast_2d(p_object)
+        X = P @ self.X[:3, :3].T + self.X[:3, 3]
+        J = np.zeros((len(X), 3, 4))
+        J[:, :, :3] = np.eye(3)
+        r = X - self.pivot
+        J[:, 0, 3], J[:, 1, 3] = -r[:, 1], r[:, 0]  # e_z × r
+        return X, J
+
+    def keypoint(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        X, J = self.points(self._keypoints[name])
+        return X[0], J[0]
+
+    def axis(self, v: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
+        R = self.X[:3, :3] if frame == "object" else self.X[:3, :3] @ self._R_grasp
+        a = R @ np.asarray(v, dtype=float)
+        J = np.zeros((3, 4))
+        J[0, 3], J[1, 3] = -a[1], a[0]
+        return a, J
+
+    def distances(self) -> list:
+        return []
+
+
+KEYPOINT_STEP_ITERATIONS = 20
+
+
+CENTRED_COST_TYPES = ("point_to_point", "point_to_plane", "keypoint_axis_alignment", "axis_alignment")
+"""Term types whose cost form is zero at the centre of the constraint's tolerance (a keypoint on
+its target, an axis on its direction). Not ``support``: its cost form is the object touching the
+plane, the edge of its band, where the clearance forbids the object to be."""
+
+
+def _centring_terms(task: TaskSpec) -> list:
+    """Each place constraint of a CENTRED_COST_TYPES type, as its cost form (weight 1)."""
+    out = []
+    for t in task.constraints:
+        kind = TERM_TYPES[t.type]
+        if t.type not in CENTRED_COST_TYPES:
+            continue
+        params = {k: v for k, v in t.params.items() if k not in ("tolerance", "tolerance_deg")}
+        out.append(kind(TermSpec(t.type, "cost", {**params, "weight": 1.0}, t.where), task))
+    return out
+
+
+def keypoint_step(task: TaskSpec, X0: np.ndarray, keypoints: dict[str, np.ndarray], hull: np.ndarray,
+                  R_world_grasp: np.ndarray) -> tuple[np.ndarray, bool]:
+    """kPAM's keypoint optimisation over the object's translation and yaw from the pose ``X0``
+    (4×4 applied to the perceived object): Gauss–Newton on the constraints' cost forms, so the seed
+    sits in the middle of their tolerances. Returns the pose and whether every constraint that
+    depends on the keypoints alone holds there."""
+    costs = _centring_terms(task)
+    constraints = [TERM_TYPES[t.type](t, task) for t in task.constraints if t.type != "clearance"]
+    X = X0.copy()
+    pivot0 = np.mean(list(keypoints.values()), axis=0)
+
+    def knot_at(X: np.ndarray) -> PoseKnot:
+        return PoseKnot(task, X, keypoints, hull, X[:3, :3] @ pivot0 + X[:3, 3], R_world_grasp)
+
+    for _ in range(KEYPOINT_STEP_ITERATIONS if costs else 0):
+        knot = knot_at(X)
+        rows = [t.evaluate(knot) for t in costs]
+        r = np.concatenate([rw.values for rw in rows])
+        J = np.vstack([rw.jac for rw in rows])
+        step = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(4), J.T @ r)
+        step[:3] = np.clip(step[:3], -0.05, 0.05)  # metres
+        step[3] = float(np.clip(step[3], -0.5, 0.5))  # radians
+        X = make_transform(translation=step[:3]) @ make_transform(rotation_rpy([0, 0, step[3]]), knot.pivot) \
+            @ make_transform(translation=-knot.pivot) @ X
+        if np.linalg.norm(step[:3]) < 1e-6 and abs(step[3]) < 1e-6:
+            break
+    tol = float(task.profile["sqp"]["constraint_tolerance"])
+    knot = knot_at(X)
+    return X, all(t.violation(t.evaluate(knot)) <= tol for t in constraints)
+
+
+class PlaceSeed(NamedTuple):
+    """A tool pose at the place knot (world, 4×4) and whether the spec's keypoint constraints hold
+    for the object it carries there."""
+
+    T_world_ee: np.ndarray
+    keypoints_hold: bool
+
+
+def refined_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], hull: np.ndarray, T_world_grasp: np.ndarray,
+                  n_yaws: int = 8) -> list[PlaceSeed]:
+    """:func:`place_seeds`, each refined by :func:`keypoint_step`. The distinct refined poses whose
+    keypoint constraints hold come first, closest in tool orientation to the grasp first; then the
+    unrefined yaws of the rest (for variety when the keypoint step converges to few poses or none
+    that hold)."""
+    raw = place_seeds(task, keypoints, T_world_grasp, n_yaws)
+    T_inv = np.linalg.inv(T_world_grasp)
+    good, rest = [], []
+    for T in raw:
+        X, ok = keypoint_step(task, T @ T_inv, keypoints, hull, T_world_grasp[:3, :3])
+        T_ref = X @ T_world_grasp
+        if not ok:
+            rest.append(T)
+        elif not any(np.allclose(T_ref, G, atol=1e-3) for G in good):
+            good.append(T_ref)
+    closeness = lambda T: -float(np.trace(T[:3, :3].T @ T_world_grasp[:3, :3]))  # noqa: E731
+    return [PlaceSeed(T, True) for T in sorted(good, key=closeness)] + [PlaceSeed(T, False) for T in sorted(rest, key=closeness)]
+
+
 def solve_place(task: TaskSpec, robot: RobotModel, world: CollisionWorld, T_world_grasp: np.ndarray, bodies,
                 keypoints: dict[str, np.ndarray], hull: np.ndarray, q_ref: np.ndarray, max_seeds: int = 4,
                 envelope=None, keypoint_errors: dict[str, float] | None = None) -> PlaceSolution:
-    """The first feasible place configuration over the seeds, else the least-violating attempt."""
+    """The first feasible place configuration over the seeds, else the least-violating attempt.
+
+    Seeds are tried in this order: those whose keypoint constraints hold, those IK reaches (from
+    ``q_ref``), those the transfer can reach from the grasp configuration (no joint further from
+    it than MAX_JOINT_STEP per transfer segment allows), then as :func:`refined_seeds` ranks them.
+    A seed on the far branch of the last joint (seen: 5 rad of wrist turn from the grasp, with
+    3.6 rad allowed) leaves the trajectory SQP no feasible step from its initial path."""
     T_ee_object = np.linalg.inv(T_world_grasp)
     problem = PlaceProblem(task, robot, world, T_ee_object, bodies, keypoints, hull, q_ref, envelope=envelope,
                            keypoint_errors=keypoint_errors)
+    grasp_ik = solve_ik(robot, T_world_grasp, q_ref)
+    layout = make_layout(task.knots)
+    reach = MAX_JOINT_STEP * (layout.preplace - layout.lift)
     best: PlaceSolution | None = None
     tried = 0
-    seeds = place_seeds(task, keypoints, T_world_grasp)
-    # try yaws that keep the tool orientation closest to the grasp's first
-    seeds.sort(key=lambda T: -float(np.trace(T[:3, :3].T @ T_world_grasp[:3, :3])))
-    profile = {**task.profile, "sqp": {**task.profile["sqp"], "max_iterations": min(PLACE_MAX_ITERATIONS, task.profile["sqp"]["max_iterations"])}}
-    for T_seed in seeds[:max_seeds]:
-        ik = solve_ik(robot, T_seed, q_ref, max_iterations=100)
+    starts = []
+    for seed in refined_seeds(task, keypoints, hull, T_world_grasp):
+        ik = solve_ik(robot, seed.T_world_ee, q_ref, max_iterations=100)
+        too_far = grasp_ik.success and float(np.abs(ik.q - grasp_ik.q).max()) > reach
+        starts.append((not seed.keypoints_hold, not ik.success, too_far, len(starts), ik.q))
+    starts.sort(key=lambda s: s[:4])
+    # bounded by its iteration cap alone: the wall clock never decides a place solve, so a replay
+    # (kpamctl replay) repeats it exactly whatever the machine's load
+    profile = {**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": 3600.0,
+                                       "max_iterations": min(PLACE_MAX_ITERATIONS, task.profile["sqp"]["max_iterations"])}}
+    for *_, q_seed in starts[:max_seeds]:
         tried += 1
-        res = solve_sqp(problem, ik.q, profile)
+        res = solve_sqp(problem, q_seed, profile)
         if best is None or (res.feasible, -res.violation) > (best.result.feasible, -best.result.violation):
             best = PlaceSolution(res.x, res, tried, problem.violations(res.x))
         if res.feasible:

@@ -18,7 +18,7 @@ from scipy.spatial import ConvexHull
 
 from kpamctl.geometry.bodies import bodies_from_pieces
 from kpamctl.geometry.distance import CollisionWorld, ObjectState
-from kpamctl.geometry.voxels import below_support, cap_cavities, pieces_within_budget
+from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pieces_within_budget
 from kpamctl.geometry.scene_bodies import scene_bodies
 from kpamctl.grasp.topdown import GraspCandidate, topdown_grasps
 from kpamctl.object_model import ObjectModel
@@ -28,7 +28,10 @@ from kpamctl.plan.layout import make_layout
 from kpamctl.plan.place import solve_place
 from kpamctl.plan.problem import CLEARANCE_BUFFER, HAND_OBJECT_MIN, Grasp, TrajectoryProblem
 from kpamctl.plan.rrt import resample, rrt_connect
-from kpamctl.plan.timing import time_path
+from kpamctl.plan.hints import place_failures, trajectory_failures
+from kpamctl.plan.preflight import run_preflight
+from kpamctl.plan.seeds import PlanControl, fit_seed, restart_path
+from kpamctl.plan.timing import check_timing, time_path
 from kpamctl.plan.trajectory import Knot, Trajectory
 from kpamctl.robot.ik import solve_ik
 from kpamctl.robot.model import RobotModel, load_robot
@@ -49,6 +52,16 @@ class PlanReport:
     violated: list[str] = field(default_factory=list)
     min_clearance: dict[str, Any] = field(default_factory=dict)
     worst_rows: dict[str, str] = field(default_factory=dict)
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    """Every violated term: knot, amount, pair, hint (kpamctl.plan.hints.Failure.to_dict)."""
+    timing: dict[str, Any] = field(default_factory=dict)
+    """The dense timing check: worst velocity/acceleration ratio per joint (kpamctl.plan.timing)."""
+    notes: list[str] = field(default_factory=list)
+    cost: float = float("inf")
+    restart: int = 0
+    restarts: list[dict[str, Any]] = field(default_factory=list)
+    control: dict[str, Any] = field(default_factory=dict)
+    """The attempts made (grasp rank, route, iterations), which a replay repeats."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -63,6 +76,13 @@ class PlanReport:
             "violated": self.violated,
             "min_clearance": self.min_clearance,
             "worst_rows": self.worst_rows,
+            "failures": self.failures,
+            "timing": self.timing,
+            "notes": self.notes,
+            "cost": None if not np.isfinite(self.cost) else round(float(self.cost), 9),
+            "restart": self.restart,
+            **({"restarts": self.restarts} if self.restarts else {}),
+            "control": self.control,
         }
 
 
@@ -110,27 +130,78 @@ ENVELOPE_PIECES = 32
 ENVELOPE_INFLATION_VOXELS = 1.5
 
 
-def planning_bodies(obj: ObjectModel) -> tuple[tuple, tuple | None]:
+THREAD_EXACT_RADIUS = 0.03
+"""Metres: around a threaded keypoint (see :func:`threaded_keypoints`) the envelope keeps its exact
+cover — the handle loop and the wall beside it, which a peg through the loop passes within a few
+millimetres of; an inflated cover (up to 1.5 voxels ≈ 6 mm) would close the loop."""
+
+
+def threaded_keypoints(task: TaskSpec) -> list[str]:
+    """Keypoints the spec puts onto a scene object it also asks a clearance of its own from: a
+    ``point_to_point`` constraint whose target is an anchor of a scene object that a ``clearance``
+    term pairs with ``object`` (a mug's handle over a rack's peg)."""
+    paired = {name for owners in task.pair_clearances for name in owners if "object" in owners and name != "object"}
+    out = []
+    for t in task.constraints:
+        target = t.params.get("target")
+        if t.type == "point_to_point" and isinstance(target, str) and target.split(".", 1)[0] in paired:
+            out.append(t.params["keypoint"])
+    return out
+
+
+def planning_bodies(obj: ObjectModel, task: TaskSpec | None = None) -> tuple[tuple, tuple | None]:
     """(bodies against the robot, envelope against the scene) for planning.
 
     With an occupancy grid: the robot meets the exact voxel cover (hollow, no inflation: fingers go
     into a mug and close on its wall),
     the scene meets its collision envelope (openings capped) in as few boxes as a budget starting
-    at ENVELOPE_PIECES allows, each within ENVELOPE_INFLATION_VOXELS of the occupancy (conservative)."""
+    at ENVELOPE_PIECES allows, each within ENVELOPE_INFLATION_VOXELS of the occupancy (conservative),
+    except within THREAD_EXACT_RADIUS of the ``task``'s threaded keypoints, where it is exact."""
     if obj.occupancy is None:
         return tuple(bodies_from_pieces(obj.pieces, "object")), None
     capped = obj.envelope if obj.envelope is not None else cap_cavities(obj.occupancy)
-    env = pieces_within_budget(capped, (ENVELOPE_PIECES, 64, 4096), ENVELOPE_INFLATION_VOXELS, below_support(capped))
+    keep_out = below_support(capped)
+    threaded = [obj.keypoints[k] for k in (threaded_keypoints(task) if task is not None else []) if k in obj.keypoints]
+    if threaded:
+        keep_out |= near_points(capped, np.array(threaded), THREAD_EXACT_RADIUS)
+    env = pieces_within_budget(capped, (ENVELOPE_PIECES, 64, 4096), ENVELOPE_INFLATION_VOXELS, keep_out)
     return tuple(bodies_from_pieces(obj.pieces, "object")), tuple(bodies_from_pieces(env, "object"))
 
 
-def grasp_candidates(obj: ObjectModel, robot: RobotModel) -> list[GraspCandidate]:
-    """Grasps from the object file if it has some, else top-down rim grasps on its occupancy."""
+RIM_GRASP_CATEGORIES = ("mug",)
+"""Categories grasped by their rim (top-down, fingers straddling the wall) when a rim grasp exists:
+measured on mugs (plan_bench mug_in_box 1.000). On a perceived shoe the rim grasps found (its
+collar) put a finger inside it on a wall perception places a voxel off; antipodal grasps across
+the body are used instead (docs/grasping.md)."""
+
+
+def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None = None,
+                     world: CollisionWorld | None = None) -> list[GraspCandidate]:
+    """Grasps from the object file if it has some; else, for a top-down approach to a
+    RIM_GRASP_CATEGORIES object, rim grasps on its occupancy; else (or when none is found)
+    antipodal grasps across its envelope, honouring the spec's ``grasp.approach``, clear of the
+    scene by the planning clearance and reachable from the start (docs/grasping.md)."""
+    from kpamctl.grasp.antipodal import antipodal_grasps
+    from kpamctl.grasp.hand import Hand
+    from kpamctl.grasp.surface import grid_surface
+
     if obj.grasps:
         return [GraspCandidate(np.asarray(T), 0.02, robot.max_opening, 0.0) for T in obj.grasps]
     if obj.occupancy is None:
         return []
-    return topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=obj.keypoints.get("handle_center"))
+    approach = task.grasp_approach if task is not None else "top_down"
+    if approach == "top_down" and obj.category in RIM_GRASP_CATEGORIES:
+        rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=obj.keypoints.get("handle_center"))
+        if rim:
+            return rim
+    # across the body, not into cavities: the envelope (perception's, or the occupancy capped)
+    solid = obj.envelope if obj.envelope is not None else cap_cavities(obj.occupancy)
+    return antipodal_grasps(
+        solid, Hand(robot), surface=grid_surface(solid), approach=approach,
+        pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,
+        scene=world.static if world is not None else (),
+        clearance=(task.min_clearance + CLEARANCE_BUFFER) if task is not None else 0.0,
+        q_ref=np.asarray(task.start_q) if task is not None else None)
 
 
 def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: CollisionWorld, bodies,
@@ -259,7 +330,10 @@ tool positions, so the held object starts over the container walls rather than t
 
 def _transfer_via(problem: TrajectoryProblem, path: dict[int, np.ndarray], T_preplace: np.ndarray) -> None:
     """Fill the transfer knots: lift → a raised via pose midway → preplace (joint interpolation on
-    each half); plain interpolation when the via pose has no IK solution."""
+    each half); plain interpolation when the via pose has no IK solution. The knot before the
+    preplace, when there are at least two after the via, continues the place approach line
+    backwards (the preplace pose one approach distance further back), so the held object arrives
+    along that line: a handle meets the peg's axis end-on instead of dropping onto the peg."""
     L, robot = problem.layout, problem.robot
     a, b = L.lift, L.preplace
     inner = list(range(a + 1, b))
@@ -282,21 +356,37 @@ def _transfer_via(problem: TrajectoryProblem, path: dict[int, np.ndarray], T_pre
     path[inner[half]] = via
     for k, q in zip(first, _interpolate(path[a], via, len(first))):
         path[k] = q
-    for k, q in zip(second, _interpolate(via, path[b], len(second))):
+    end = path[b]
+    if len(second) >= 2:
+        T_back = T_preplace.copy()
+        T_back[:3, 3] -= problem.place_dist * problem.place_dir
+        ik = solve_ik(robot, T_back, path[b], max_iterations=80)
+        if ik.success:
+            path[second[-1]] = end = ik.q
+            second = second[:-1]
+    for k, q in zip(second, _interpolate(via, end, len(second))):
         path[k] = q
 
 
-def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str | Path | None = None) -> PlanResult:
-    """Plan for ``task`` with the object model ``obj``; never raises for an infeasible task."""
+def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str | Path | None = None,
+         seed_path: np.ndarray | None = None, restart: int = 0, control: PlanControl | None = None) -> PlanResult:
+    """Plan for ``task`` with the object model ``obj``. An infeasible task gives a failed result
+    with its named failures, except what the pre-flight checks prove infeasible before any
+    optimisation: PreflightError (exit 4). ``seed_path``: joint rows (rad) tried first as the
+    initial path (kpamctl.plan.seeds); ``restart`` ≥ 1: perturbed initial paths and RRT seed;
+    ``control``: records the SQP attempts, or replays recorded ones without the wall clock."""
     check_qp_backend(task)
-    report = PlanReport()
+    control = control if control is not None else PlanControl()
+    report = PlanReport(restart=restart)
     t0 = time.perf_counter()
-    deadline = t0 + float(task.profile["sqp"].get("time_limit_s", 60.0))  # the whole plan's budget
+    deadline = control.deadline(t0 + float(task.profile["sqp"].get("time_limit_s", 60.0)))  # the whole plan's budget
     robot, world = world_for(task)
     layout = make_layout(task.knots)
-    bodies, envelope = planning_bodies(obj)
+    bodies, envelope = planning_bodies(obj, task)
     hull = object_hull(obj)
-    grasps = grasp_candidates(obj, robot)
+    grasps = grasp_candidates(obj, robot, task, world)
+    checked = run_preflight(task, obj, robot, world, ObjectState(bodies, envelope=envelope), grasps, hull, CLEARANCE_BUFFER)
+    task, report.notes = checked.task, checked.notes
     report.times["compile"] = time.perf_counter() - t0
     if not grasps:
         report.message = "no grasp candidate on the object's geometry"
@@ -307,9 +397,11 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     t = time.perf_counter()
     grasps = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps)
     ik_time += time.perf_counter() - t
-    for cand, room in grasps[:max_grasps]:
+    for rank, (cand, room) in enumerate(grasps[:max_grasps]):
         if time.perf_counter() > deadline:
             report.message = "time limit reached"
+            break
+        if not control.wants_grasp(rank):
             break
         report.grasps_tried += 1
         grasp = Grasp(cand.T_world_ee, cand.width, cand.open_width)
@@ -322,27 +414,35 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         if best_place is None or placed.result.violation < best_place.result.violation:
             best_place = placed
         path = initial_path(problem, placed.q) if placed.feasible else None
+        if path is not None:
+            path = restart_path(path, (range(0, layout.pregrasp + 1), range(layout.lift, layout.preplace + 1)), restart, robot.lower, robot.upper)
         ik_time += time.perf_counter() - t
-        if path is None:
+        if path is None and seed_path is None:
             continue
         # the SQP from the interpolated path; if it fails, the global fallback: RRT-Connect through
         # the free motions, then the SQP from its path
         result = None
-        for route, make_seed in (("sqp", lambda: path), ("rrt+sqp", lambda: rrt_path(problem, path))):
+        routes = (("seed", lambda: fit_seed(seed_path, layout.n_knots) if seed_path is not None else None),
+                  ("sqp", lambda: path), ("rrt+sqp", lambda: rrt_path(problem, path, seed=restart) if path is not None else None))
+        for route, make_seed in routes:
             if result is not None and time.perf_counter() > deadline:
                 break
+            if not control.wants(rank, route):
+                continue
             t = time.perf_counter()
             seed = make_seed()
             ik_time += time.perf_counter() - t
             if seed is None:
                 continue
             t = time.perf_counter()
-            attempt = solve_sqp(problem, problem.initial_vector(seed), task.profile, deadline=deadline)
+            attempt = solve_sqp(problem, problem.initial_vector(seed), control.profile(rank, route, task.profile), deadline=deadline)
             sqp_time += time.perf_counter() - t
             report.sqp_iterations += attempt.iterations
+            control.record(rank, route, attempt.iterations, attempt.feasible)
             if attempt.feasible:
                 report.times["ik"], report.times["sqp"] = ik_time, sqp_time
-                report.route = route
+                report.route, report.cost = route, attempt.cost
+                report.control = control.to_dict(report.grasps_tried)
                 return _success(task, robot, problem, attempt, report, obj)
             if result is None or attempt.violation < result.violation:
                 result = attempt
@@ -351,6 +451,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         if best_failure is None or result.violation < best_failure[0].violation:
             best_failure = (result, problem)
     report.times["ik"], report.times["sqp"] = ik_time, sqp_time
+    report.control = control.to_dict(report.grasps_tried)
     timed_out = time.perf_counter() > deadline
     if best_failure is None:
         report.status = "infeasible"
@@ -358,6 +459,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
             tol = task.profile["sqp"]["constraint_tolerance"]
             report.residuals = {k: round(v, 6) for k, v in best_place.violations.items()}
             report.violated = [k for k, v in best_place.violations.items() if v > tol]
+            report.failures = [f.to_dict() for f in place_failures(task, best_place.violations, tol, obj, hull, knot=layout.place)]
         report.message = (f"no place pose satisfies the spec for any of {report.grasps_tried} grasps tried"
                           + (f"; violated: {', '.join(report.violated)}" if report.violated else ""))
         return PlanResult(None, report)
@@ -365,6 +467,8 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     if save_qp is not None and result.last_qp is not None:
         result.last_qp.save(save_qp)
     _fill_residuals(report, problem, result)
+    lin = result.linearization if result.linearization is not None else problem.linearize(result.x)
+    report.failures = [f.to_dict() for f in trajectory_failures(problem, lin, task.profile["sqp"]["constraint_tolerance"], obj)]
     report.status = "infeasible"
     report.message = (f"no feasible plan: violated {', '.join(report.violated) or 'constraints'} (largest violation {result.violation:.4g})"
                       + (f"; stopped at the {task.profile['sqp'].get('time_limit_s')} s time limit" if timed_out else ""))
@@ -412,8 +516,15 @@ def _success(task: TaskSpec, robot: RobotModel, problem: TrajectoryProblem, resu
     _fill_residuals(report, problem, result)
     t = time.perf_counter()
     path = problem.full_path(result.x)
-    times = time_path(path, robot.velocity_limits, dwell={problem.layout.grasp: 0.5, problem.layout.place: 0.5})
+    timed = time_path(path, robot.velocity_limits, dwell={problem.layout.grasp: 0.5, problem.layout.place: 0.5})
+    timing = check_timing(timed, robot.joint_names)
     report.times["timing"] = time.perf_counter() - t
+    report.timing = timing.to_dict()
+    if not timing.ok:  # a limit-breaking trajectory is an error, never written
+        report.status, report.message = "timing_violation", timing.message()
+        report.violated = ["timing"]
+        return PlanResult(None, report)
+    times = timed.times
     report.status = "success"
     L = problem.layout
     straddle = set(L.approach_line()) | {L.grasp_closed} | set(L.retreat_line())

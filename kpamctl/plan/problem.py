@@ -25,6 +25,7 @@ from kpamctl.plan.held import HeldKnot, skew
 from kpamctl.plan.layout import LINE_STEPS, Layout
 from kpamctl.robot.model import Kinematics, RobotModel
 from kpamctl.spec.model import TaskSpec
+from kpamctl.plan.aim import aim_terms
 from kpamctl.terms import TERM_TYPES, TermType
 
 HAND_OBJECT_MIN = 0.003
@@ -36,6 +37,25 @@ CLEARANCE_BUFFER = 0.003
 """Metres added to the spec's clearance when planning: the linearised, knot-and-hull constraints
 are met to the SQP's tolerance (1 mm) and between knots the joint-space path bulges off the hull
 by up to a millimetre or two; the dense check then finds the spec's clearance."""
+
+PAIR_CLEARANCE_BUFFER = 0.001
+"""Metres added instead, around the place, to a pair's own clearance (a spec ``clearance`` term
+between two named things, e.g. a handle loop around a peg): there the motion is the straight
+approach line in short, rotation-free steps, whose joint path leaves the knots' hulls by about a
+tenth of a millimetre, and a tight pair has no 3 mm to spare."""
+
+
+def planning_clearance(task: TaskSpec, a: str, b: str, near_place: bool) -> float:
+    """The clearance (m) the planner asks of a pair: the spec's (global, or the pair's own near the
+    place) plus CLEARANCE_BUFFER, or PAIR_CLEARANCE_BUFFER where the pair's own applies."""
+    need = task.required_clearance(a, b, near_place)
+    own = near_place and frozenset((a.split("/", 1)[0], b.split("/", 1)[0])) in task.pair_clearances
+    return need + (PAIR_CLEARANCE_BUFFER if own else CLEARANCE_BUFFER)
+
+
+MAX_JOINT_STEP = 0.4
+"""Radians: the largest change of any joint between consecutive knots (a linear constraint of the
+problem; it keeps the swept hulls' rotation bulge small)."""
 
 LEAVING_SUPPORT_MIN = -0.001
 """Metres: the held object against the scene on the segment out of the grasp, where it starts
@@ -114,7 +134,7 @@ class TrajectoryProblem:
         hull: np.ndarray,
         *,
         envelope: tuple[Body, ...] | None = None,
-        max_step: float = 0.4,
+        max_step: float = MAX_JOINT_STEP,
         hand_object_min: float = HAND_OBJECT_MIN,
         keypoint_errors: dict[str, float] | None = None,
     ):
@@ -136,6 +156,7 @@ class TrajectoryProblem:
         self.n = len(self.knots) * self.nq
         self.q_start = np.asarray(task.start_q, dtype=float)
         self.terms: list[TermType] = [TERM_TYPES[t.type](t, task) for t in (*task.constraints, *task.costs)]
+        self.aims: list[TermType] = aim_terms(task)
         self.openings = self._openings()
         self._kins = {k: robot.kinematics() for k in range(layout.n_knots)}
         self._kins[0].update(self.q_start, self.openings[0])
@@ -265,6 +286,9 @@ class TrajectoryProblem:
             self.term_rows.append((term, rows))
             target = res if rows.kind == "cost" else ineq
             target.add(rows.values, [(bP, rows.jac)], term.label)
+        for term in self.aims:  # towards the middle of each tolerance (plan/aim.py)
+            rows = term.evaluate(place)
+            res.add(rows.values, [(bP, rows.jac)], term.label)
         T_placed = place.T_world_object
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
@@ -303,7 +327,7 @@ class TrajectoryProblem:
             if rows:
                 near_place = k >= L.preplace
                 need = np.array([self.hand_object_min if relaxed and r.a in hand and r.b.startswith("object/")
-                                 else self.task.required_clearance(r.a, r.b, near_place) + CLEARANCE_BUFFER for r in rows])
+                                 else planning_clearance(self.task, r.a, r.b, near_place) for r in rows])
                 ineq.add(need - np.array([r.distance for r in rows]), [(self.block[k], -np.array([r.jac for r in rows]))],
                          [f"clearance|knot {k}: {r.a} vs {r.b}" for r in rows])
         # swept clearance between knots
@@ -324,7 +348,7 @@ class TrajectoryProblem:
                 need = np.array([
                     LEAVING_SUPPORT_MIN if leaving_support and r.a.startswith("object/")
                     else self.hand_object_min if relaxed and r.a in hand and r.b.startswith("object/")
-                    else self.task.required_clearance(r.a, r.b, near_place) + CLEARANCE_BUFFER
+                    else planning_clearance(self.task, r.a, r.b, near_place)
                     for r in rows
                 ])
                 blocks = [(self.block.get(a) if a != 0 else None, -np.array([r.jac0 for r in rows])),

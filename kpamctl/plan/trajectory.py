@@ -80,23 +80,53 @@ class Trajectory:
 
 
 def load_trajectory(path: str | Path) -> Trajectory:
-    """Read and validate a trajectory file; SpecError (exit 3) with located problems."""
+    """Read and validate a trajectory file; SpecError (exit 3) with located problems.
+
+    A well-formed file is read as plain JSON (fast); anything the schema or the checks below
+    reject is read again through the position-keeping YAML loader, so its errors are located."""
+    data = _plain_json(path)
+    if data is not None and not _problems(data):
+        return _build(data)
     doc = load_yaml(path)  # JSON is YAML: located syntax errors
     problems = schema_diagnostics(doc, "trajectory")
     data = doc.data
     if not problems:
-        n = len(data["joint_names"])
-        for i, k in enumerate(data["knots"]):
-            if len(k["q"]) != n:
-                problems.append(doc.diagnostic(("knots", i, "q"), f"has {len(k['q'])} values; the trajectory has {n} joints"))
-        times = [k["t"] for k in data["knots"]]
-        for i in range(1, len(times)):
-            if times[i] < times[i - 1]:
-                problems.append(doc.diagnostic(("knots", i, "t"), f"time goes backwards ({times[i]:g} s after {times[i - 1]:g} s)"))
-        if any(k["phase"] in HELD_PHASES for k in data["knots"]) and "grasp" not in data:
-            problems.append(doc.diagnostic((), "knots carry the object but there is no grasp.T_ee_object"))
+        problems = [doc.diagnostic(where, message) for where, message in _problems(data)]
     if problems:
         raise SpecError(problems)
+    return _build(data)
+
+
+def _plain_json(path: str | Path) -> dict | None:
+    """The file as JSON data if it is a schema-valid trajectory, else None."""
+    from kpamctl.spec.schema import _validator
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not _validator("trajectory").is_valid(data):
+        return None
+    return data
+
+
+def _problems(data: dict) -> list[tuple[tuple, str]]:
+    """Consistency problems the schema cannot state: (where, message)."""
+    problems: list[tuple[tuple, str]] = []
+    n = len(data["joint_names"])
+    for i, k in enumerate(data["knots"]):
+        if len(k["q"]) != n:
+            problems.append((("knots", i, "q"), f"has {len(k['q'])} values; the trajectory has {n} joints"))
+    times = [k["t"] for k in data["knots"]]
+    for i in range(1, len(times)):
+        if times[i] < times[i - 1]:
+            problems.append((("knots", i, "t"), f"time goes backwards ({times[i]:g} s after {times[i - 1]:g} s)"))
+    if any(k["phase"] in HELD_PHASES for k in data["knots"]) and "grasp" not in data:
+        problems.append(((), "knots carry the object but there is no grasp.T_ee_object"))
+    return problems
+
+
+def _build(data: dict) -> Trajectory:
     grasp = data.get("grasp")
     return Trajectory(
         robot=data["robot"],

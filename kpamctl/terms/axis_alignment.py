@@ -7,7 +7,7 @@ v in the world frame at perception time) or of the tool frame (``frame: gripper`
 from __future__ import annotations
 
 from kpamctl.terms.base import PlaceKnot, Rows, TermType, unit
-from kpamctl.terms.keypoint_axis_alignment import angle_deg, axis_rows
+from kpamctl.terms.keypoint_axis_alignment import angle_deg, axis_cost_at_tolerance, axis_rows
 
 
 class AxisAlignment(TermType):
@@ -19,6 +19,9 @@ class AxisAlignment(TermType):
         self.axis = unit(self.params["axis"])
         self.frame = self.params.get("frame", "object")
         self.target = unit(self.params["target_axis"])
+
+    def cost_at_tolerance(self) -> float | None:
+        return axis_cost_at_tolerance(self)
 
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
         import numpy as np

@@ -179,6 +179,13 @@ class TermType:
         """The term's rows linearised at the knot's configuration."""
         raise NotImplementedError
 
+    def cost_at_tolerance(self) -> float | None:
+        """For a constraint with a centre (a keypoint on its target, an axis on its direction):
+        the value of its cost form at weight 1 on the edge of its tolerance; None for terms with no
+        centre to aim at. The planner weights an *aim* cost by it, so every such constraint pulls
+        towards its centre equally hard, whatever its units (see ``sqp.aim_cost``)."""
+        return None
+
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
         """Whether the term, as the spec states it, holds at the knot (constraints only). The
         optimiser may enforce a conservative form; this judges the spec's own."""

@@ -30,6 +30,12 @@ def axis_rows(term: TermType, a: np.ndarray, Ja: np.ndarray, target: np.ndarray,
     return as_rows("ineq", values, np.vstack([Ju, -Ju, -(target @ Ja)]), nq)
 
 
+def axis_cost_at_tolerance(term: TermType) -> float | None:
+    """The cost form 1 − cos θ at θ = the tolerance (for tolerances under 90°)."""
+    tol = np.radians(float(term.params.get("tolerance_deg", 0.0)))
+    return float(1.0 - np.cos(tol)) if 0 < tol < np.pi / 2 else None
+
+
 def across(t: np.ndarray) -> np.ndarray:
     """Two unit vectors (rows) orthogonal to the unit vector ``t`` and to each other."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -57,6 +63,9 @@ class KeypointAxisAlignment(TermType):
     def __init__(self, term, task):
         super().__init__(term, task)
         self.target = unit(self.params["target_axis"])
+
+    def cost_at_tolerance(self) -> float | None:
+        return axis_cost_at_tolerance(self)
 
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
         a = knot.keypoint(self.params["to"])[0] - knot.keypoint(self.params["from"])[0]

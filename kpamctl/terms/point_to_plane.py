@@ -30,3 +30,8 @@ class PointToPlane(TermType):
             return as_rows("cost", w * d, w * g, knot.nq)
         tol = float(self.params["tolerance"])
         return as_rows("ineq", [d - tol, -d - tol], np.vstack([g, -g]), knot.nq)
+
+    def cost_at_tolerance(self) -> float | None:
+        """d² on the edge (m²)."""
+        tol = float(self.params.get("tolerance", 0.0))
+        return tol * tol if tol > 0 else None

@@ -43,6 +43,13 @@ class PointToPoint(TermType):
             h = np.full(3, max(r - reserve, 0.2 * r) / np.sqrt(3.0) - slack)
         return as_rows("ineq", np.concatenate([e - h, -e - h]), np.vstack([J, -J]), knot.nq)
 
+    def cost_at_tolerance(self) -> float | None:
+        """‖e‖² on the edge: the ball's radius, or the box's smallest half-side (m²)."""
+        if self.tolerance is None:
+            return None
+        r = min(self.tolerance) if isinstance(self.tolerance, list) else float(self.tolerance)
+        return r * r if r > 0 else None
+
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
         e = knot.keypoint(self.params["keypoint"])[0] - self.target
         if isinstance(self.tolerance, list):

@@ -1,0 +1,125 @@
+"""The gripper seen from its tool frame: the collision pieces that move with it, at a given opening.
+
+Read from the robot model (no hand-coded dimensions): every collision piece rigidly attached to the
+tool frame (``RobotModel.hand_piece_indices``: last link, housing, fingers) is placed at a nominal
+configuration and expressed in the tool frame. The fingers are the pieces that move when the
+opening changes; they move along ±x of the tool frame (the WSG 50: z = approach, x = closing), which
+:class:`Hand` checks. Boxes here are the pieces' bounding boxes in the tool frame (conservative for
+a non-box piece, exact for the WSG 50's boxes, which are aligned with the tool frame).
+
+Units: metres.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import coal
+import numpy as np
+
+from kpamctl.errors import GeometryError
+from kpamctl.geometry.bodies import support_of
+from kpamctl.robot.model import RobotModel
+
+
+class HandBox(NamedTuple):
+    """A hand piece's axis-aligned bounding box in the tool frame (m)."""
+
+    name: str
+    lo: np.ndarray
+    hi: np.ndarray
+    finger: bool
+
+
+class HandPiece(NamedTuple):
+    """A hand piece's exact shape and its pose in the tool frame (for scene distance queries)."""
+
+    name: str
+    shape: coal.ShapeBase
+    T_ee_piece: np.ndarray
+
+
+class PadRegion(NamedTuple):
+    """The space between the finger pads at an opening, in the tool frame (m): the closed fingers
+    squeeze whatever lies in ``|x| < opening / 2``, ``|y| ≤ half_y`` and ``z_lo ≤ z ≤ z_hi``."""
+
+    half_y: float
+    z_lo: float
+    z_hi: float
+
+
+class Hand:
+    """The tool-attached collision pieces of ``robot`` as a function of the gripper opening."""
+
+    def __init__(self, robot: RobotModel):
+        if robot.gripper is None:
+            raise GeometryError(f"{robot.name}: grasp planning needs a robot with a gripper")
+        self.robot = robot
+        self.max_opening = float(robot.max_opening)
+        self._kin = robot.kinematics()
+        self._q = (np.asarray(robot.lower) + np.asarray(robot.upper)) / 2
+        self._idx = list(robot.hand_piece_indices())
+        self._support = [support_of(robot.collision_pieces[i].shape, _vertices(robot.collision_pieces[i].shape)) for i in self._idx]
+        at_zero = self._poses(0.0)
+        at_max = self._poses(self.max_opening)
+        moved = np.array([np.linalg.norm(a[:3, 3] - b[:3, 3]) for a, b in zip(at_zero, at_max)])
+        self._finger = moved > 1e-6
+        if self._finger.sum() != 2:
+            raise GeometryError(f"{robot.name}: expected two finger pieces moving with the opening, found {int(self._finger.sum())}")
+        for a, b, f in zip(at_zero, at_max, self._finger):
+            if f:
+                d = (b[:3, 3] - a[:3, 3]) / np.linalg.norm(b[:3, 3] - a[:3, 3])
+                if abs(d[0]) < 1 - 1e-6:
+                    raise GeometryError(f"{robot.name}: the fingers must move along the tool frame's x axis (they move along {np.round(d, 3).tolist()})")
+        # the finger joints are prismatic and linear in the opening: their poses interpolate exactly
+        self._at_zero = at_zero
+        self._rate = [(b[:3, 3] - a[:3, 3]) / self.max_opening for a, b in zip(at_zero, at_max)]
+        self._cache: dict[float, tuple[list[HandBox], list[HandPiece]]] = {}
+
+    def _poses(self, opening: float) -> list[np.ndarray]:
+        """Tool-frame poses of the hand pieces at ``opening`` (forward kinematics)."""
+        self._kin.update(self._q, opening, jacobians=False)
+        T_ee_world = np.linalg.inv(self._kin.frame_pose(self.robot.ee_frame_id))
+        poses = self._kin.piece_poses()
+        return [T_ee_world @ poses[i] for i in self._idx]
+
+    def _at(self, opening: float) -> tuple[list[HandBox], list[HandPiece]]:
+        key = round(float(opening), 6)
+        hit = self._cache.get(key)
+        if hit is None:
+            boxes, pieces = [], []
+            for i, T0, rate, (support, radius), finger in zip(self._idx, self._at_zero, self._rate, self._support, self._finger):
+                piece = self.robot.collision_pieces[i]
+                T = T0.copy()
+                T[:3, 3] += key * rate
+                pts = support @ T[:3, :3].T + T[:3, 3]
+                boxes.append(HandBox(piece.name, pts.min(axis=0) - radius, pts.max(axis=0) + radius, bool(finger)))
+                pieces.append(HandPiece(piece.name, piece.shape, T))
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            hit = self._cache[key] = (boxes, pieces)
+        return hit
+
+    def boxes(self, opening: float) -> list[HandBox]:
+        """Bounding boxes (tool frame) of the hand pieces with the fingers at ``opening`` (m)."""
+        return self._at(opening)[0]
+
+    def pieces(self, opening: float) -> list[HandPiece]:
+        """Exact shapes and tool-frame poses of the hand pieces at ``opening`` (m)."""
+        return self._at(opening)[1]
+
+    def pad_region(self) -> PadRegion:
+        """Where the finger pads overlap across the closing gap (tool frame, m)."""
+        fingers = [b for b in self.boxes(self.max_opening) if b.finger]
+        half_y = float(min(min(-b.lo[1], b.hi[1]) for b in fingers))
+        return PadRegion(half_y, float(max(b.lo[2] for b in fingers)), float(min(b.hi[2] for b in fingers)))
+
+
+def _vertices(shape: coal.ShapeBase) -> np.ndarray | None:
+    """Vertices (piece frame) of a Coal convex shape; None for primitives."""
+    if isinstance(shape, (coal.Box, coal.Sphere, coal.Capsule, coal.Cylinder)):
+        return None
+    pts = shape.points() if callable(getattr(shape, "points", None)) else None
+    if pts is None:
+        raise GeometryError(f"hand piece of type {type(shape).__name__}: no vertices for its bounding box")
+    return np.asarray([np.asarray(p) for p in pts], dtype=float)

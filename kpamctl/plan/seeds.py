@@ -1,0 +1,250 @@
+"""Seeds and restarts: where the SQP starts, how many times, and the record that replays a run.
+
+- :func:`load_seed_trajectory` reads ``--seed-trajectory``: a kpamctl ``trajectory.json``, a JSON
+  list of joint rows (or of ``{"q": [...]}``), or a CSV of joint rows (an optional header row of
+  joint names is checked against the robot). Radians.
+- :func:`fit_seed` maps a seed onto the plan's knots: as it is when it has one row per knot, else
+  resampled evenly by joint distance.
+- :func:`restart_path` perturbs the default initial path for restart ``i ≥ 1`` (smooth bumps on
+  the free motions, deterministic in ``i``).
+- :func:`plan_restarts` plans restart 0 … N−1 (in worker processes when ``workers > 1``) and keeps
+  the feasible plan of least cost (ties: the lower restart).
+- :class:`PlanControl` records every SQP attempt of a run (grasp rank, route, iterations), and
+  in replay mode makes the planner repeat exactly those attempts with no wall clock involved.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from kpamctl.errors import InputError
+
+# ------------------------------------------------------------------------------ seed files
+
+
+def load_seed_trajectory(path: str | Path, joint_names: Sequence[str]) -> np.ndarray:
+    """Joint rows (m × nq, rad) from a trajectory.json, a JSON list of rows, or a CSV.
+
+    InputError (exit 3) naming the file, row and column on anything unusable."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: seed trajectory not found")
+    nq = len(joint_names)
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if path.suffix.lower() == ".csv":
+        rows = _csv_rows(path, text, joint_names)
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg}); a seed is a trajectory.json, "
+                             "a JSON list of joint rows, or a .csv") from None
+        rows = _json_rows(path, data, joint_names)
+    if len(rows) < 2:
+        raise InputError(f"{path}: a seed trajectory needs at least 2 joint rows, got {len(rows)}")
+    out = np.zeros((len(rows), nq))
+    for i, row in enumerate(rows):
+        if len(row) != nq:
+            raise InputError(f"{path}: row {i + 1} has {len(row)} values; the robot has {nq} joints ({', '.join(joint_names)})")
+        try:
+            out[i] = [float(v) for v in row]
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: row {i + 1} has a value that is not a number: {row}") from None
+        if not np.isfinite(out[i]).all():
+            raise InputError(f"{path}: row {i + 1} has a non-finite value: {row}")
+    return out
+
+
+def seed_rows(task, path: str | Path | None) -> np.ndarray | None:
+    """``--seed-trajectory`` for ``task``'s robot (None without one)."""
+    if path is None:
+        return None
+    from kpamctl.plan.planner import world_for
+
+    return load_seed_trajectory(path, world_for(task)[0].joint_names)
+
+
+def _json_rows(path: Path, data: Any, joint_names: Sequence[str]) -> list:
+    if isinstance(data, dict) and "knots" in data:
+        names = data.get("joint_names")
+        if names is not None and list(names) != list(joint_names):
+            raise InputError(f"{path}: joint_names {names} do not match the robot's {list(joint_names)}")
+        data = data["knots"]
+    if not isinstance(data, list):
+        raise InputError(f"{path}: expected a trajectory.json (with 'knots') or a list of joint rows")
+    rows = []
+    for i, item in enumerate(data):
+        if isinstance(item, dict):
+            if "q" not in item:
+                raise InputError(f"{path}: item {i + 1} has no 'q'")
+            item = item["q"]
+        if not isinstance(item, list):
+            raise InputError(f"{path}: item {i + 1} is not a list of joint values")
+        rows.append(item)
+    return rows
+
+
+def _csv_rows(path: Path, text: str, joint_names: Sequence[str]) -> list:
+    rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
+    if rows and not _numeric(rows[0]):
+        header = [c.strip() for c in rows[0]]
+        if header != list(joint_names):
+            raise InputError(f"{path}: header {header} does not match the robot's joint names {list(joint_names)}")
+        rows = rows[1:]
+    return [[c.strip() for c in r] for r in rows]
+
+
+def _numeric(row: list[str]) -> bool:
+    try:
+        [float(c) for c in row]
+        return True
+    except ValueError:
+        return False
+
+
+def fit_seed(seed: np.ndarray, n_knots: int) -> np.ndarray:
+    """The seed as n_knots rows: unchanged when it has that many, else resampled evenly by
+    cumulative joint distance (ends kept)."""
+    seed = np.asarray(seed, dtype=float)
+    if len(seed) == n_knots:
+        return seed.copy()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(seed, axis=0), axis=1))])
+    if s[-1] <= 0:
+        return np.repeat(seed[:1], n_knots, axis=0)
+    targets = np.linspace(0.0, s[-1], n_knots)
+    return np.column_stack([np.interp(targets, s, seed[:, j]) for j in range(seed.shape[1])])
+
+
+# ------------------------------------------------------------------------------ restarts
+
+RESTART_BUMP = 0.25
+"""Radians: the largest joint offset a restart's bump adds to a free-motion knot."""
+
+
+def restart_path(path: np.ndarray, free: Sequence[range], restart: int, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """``path`` with, for restart ≥ 1, a smooth random bump (a half sine over each free motion's
+    interior knots, a random direction per joint, up to RESTART_BUMP rad) — clipped to the limits.
+    Restart 0 returns the path unchanged."""
+    if restart <= 0:
+        return path
+    rng = np.random.default_rng(restart)
+    out = np.array(path, dtype=float)
+    for span in free:
+        inner = list(span)[1:-1]
+        if not inner:
+            continue
+        shape = np.sin(np.pi * np.arange(1, len(inner) + 1) / (len(inner) + 1))
+        amp = rng.uniform(-RESTART_BUMP, RESTART_BUMP, size=out.shape[1])
+        out[inner] += shape[:, None] * amp[None, :]
+    return np.clip(out, lower, upper)
+
+
+# ------------------------------------------------------------------------------ attempts and replay
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One SQP run of a plan: the grasp's rank among the candidates tried, the route ('seed',
+    'sqp', 'rrt+sqp'), its iterations, and whether it ended feasible."""
+
+    grasp: int
+    route: str
+    iterations: int
+    feasible: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"grasp": self.grasp, "route": self.route, "iterations": self.iterations, "feasible": self.feasible}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Attempt":
+        return cls(int(d["grasp"]), str(d["route"]), int(d["iterations"]), bool(d["feasible"]))
+
+
+@dataclass
+class PlanControl:
+    """Records a run's attempts; with ``replay`` set, steers the planner through exactly those
+    attempts (same grasps, routes and iteration counts) with the wall clock out of the loop."""
+
+    replay: tuple[Attempt, ...] | None = None
+    grasps_tried: int | None = None
+    """In replay: how many grasps the recorded run got to (a deadline may have stopped it)."""
+    attempts: list[Attempt] = field(default_factory=list)
+
+    @property
+    def replaying(self) -> bool:
+        return self.replay is not None
+
+    def deadline(self, default: float) -> float:
+        """The plan's deadline: ``default`` normally, none in replay."""
+        return math.inf if self.replaying else default
+
+    def wants_grasp(self, rank: int) -> bool:
+        """Whether to process the grasp of this rank (replay: only as far as the recorded run got)."""
+        return not self.replaying or self.grasps_tried is None or rank < self.grasps_tried
+
+    def wants(self, rank: int, route: str) -> bool:
+        """Whether to run this attempt (replay: only the recorded ones)."""
+        return not self.replaying or any(a.grasp == rank and a.route == route for a in self.replay)
+
+    def profile(self, rank: int, route: str, profile: dict[str, Any]) -> dict[str, Any]:
+        """The solver profile for this attempt: as given, or in replay with no time limit and
+        exactly the recorded number of iterations."""
+        if not self.replaying:
+            return profile
+        rec = next(a for a in self.replay if a.grasp == rank and a.route == route)
+        return {**profile, "sqp": {**profile["sqp"], "max_iterations": rec.iterations, "time_limit_s": math.inf}}
+
+    def record(self, rank: int, route: str, iterations: int, feasible: bool) -> None:
+        self.attempts.append(Attempt(rank, route, int(iterations), bool(feasible)))
+
+    def to_dict(self, grasps_tried: int) -> dict[str, Any]:
+        return {"grasps_tried": grasps_tried, "attempts": [a.to_dict() for a in self.attempts]}
+
+    @classmethod
+    def replaying_from(cls, d: dict[str, Any]) -> "PlanControl":
+        return cls(tuple(Attempt.from_dict(a) for a in d.get("attempts", [])), int(d["grasps_tried"]))
+
+
+def _plan_one(args: tuple) -> Any:
+    """Worker: one restart (module level, so a process pool can pickle it)."""
+    task, obj, restart, kwargs = args
+    from kpamctl.plan.planner import plan
+
+    return plan(task, obj, restart=restart, **kwargs)
+
+
+def plan_restarts(task, obj, *, restarts: int = 1, workers: int = 1, **kwargs) -> Any:
+    """Plan restarts 0 … ``restarts``−1 (restart 0 is the plain plan) and keep the feasible
+    one of least cost, else the failure of restart 0. ``workers > 1``: that many worker processes
+    (spawned, so nothing the parent has loaded is shared). Each result's report names its restart;
+    the kept one lists every restart's outcome."""
+    from kpamctl.plan.planner import plan
+
+    if restarts < 1:
+        raise InputError(f"--restarts must be at least 1, got {restarts}")
+    if restarts == 1:
+        return plan(task, obj, restart=0, **kwargs)
+    jobs = [(task, obj, i, kwargs) for i in range(restarts)]
+    if workers <= 1:
+        results = [_plan_one(j) for j in jobs]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(workers, restarts), mp_context=mp.get_context("spawn")) as pool:
+            results = list(pool.map(_plan_one, jobs))
+    feasible = [r for r in results if r.trajectory is not None]
+    best = min(feasible, key=lambda r: (r.report.cost, r.report.restart)) if feasible else results[0]
+    best.report.restarts = [{"restart": r.report.restart, "status": r.report.status,
+                             "cost": r.report.cost if math.isfinite(r.report.cost) else None,
+                             "solve_time_s": round(sum(r.report.times.values()), 4)} for r in results]
+    if best.trajectory is not None:
+        best.trajectory.report = best.report.to_dict()
+    return best

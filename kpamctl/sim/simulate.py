@@ -1,0 +1,429 @@
+"""Execute a planned trajectory in MuJoCo against the true object and report what happened.
+
+The arm's position actuators track the knots (linear in joint space between their times, velocity
+feed-forward, gravity compensated); the gripper grips at its force limit from the grasp knot to the
+release and holds the planned openings elsewhere. After the last knot the arm holds still until
+the object is at rest (or ``SimOptions.max_settle_s`` has passed). Along the way the simulation
+watches the object relative to the tool frame (slip) and every contact with the scene.
+
+Headless: nothing is rendered unless pictures are asked for (``video``/``frames``), through EGL
+(``MUJOCO_GL=egl``, set here unless the caller chose a backend).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: headless pictures
+
+import mujoco  # noqa: E402  (the physics extra; kpamctl.sim is never imported by the planner)
+
+from kpamctl.errors import InputError  # noqa: E402
+from kpamctl.plan.trajectory import Trajectory  # noqa: E402
+from kpamctl.robot.model import RobotModel, load_robot  # noqa: E402
+from kpamctl.sim.judge import PoseKnot, at_target, place_errors, target_of  # noqa: E402
+from kpamctl.sim.mjcf import FINGER_SPEED, Contacts, SimScene, build_scene  # noqa: E402
+from kpamctl.sim.result import EXECUTION_FAILURE, GRASP_FAILURE, SceneContact, SimulationResult  # noqa: E402
+from kpamctl.sim.schedule import Schedule, schedule_of  # noqa: E402
+from kpamctl.sim.true_object import TrueObject, load_true_object  # noqa: E402
+from kpamctl.spec.model import TaskSpec  # noqa: E402
+
+
+LIFT_CLEAR_S = 0.1
+"""The object has left its support once it has touched no scene geometry for this long (s)."""
+FINGER_WINDOW_S = 0.1
+"""A finger grips if it touches the object within this long (s) of the end of the closing segment."""
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Physical and judging parameters of a simulation (SI units)."""
+
+    timestep: float = 0.002
+    """Physics step (s) while the gripper is open."""
+    grip_timestep: float = 0.001
+    """Physics step (s) while the fingers hold the object: the grip's stiff contacts (time constant
+    ``kpamctl.sim.mjcf.CONTACT_TIMECONST``) creep at 2 ms (measured: 7–11 mm of slip, 0.3–2 mm at 1 ms)."""
+    grip_force: float | None = None
+    """Clamping force of the gripper (N); None: ``kpamctl.sim.mjcf.DEFAULT_GRIP_FORCE`` (40 N)."""
+    friction: Contacts = field(default_factory=Contacts)
+    object_mass: float | None = None
+    """Object mass (kg); None: by category (mug 0.3 kg)."""
+    min_settle_s: float = 0.3
+    max_settle_s: float = 2.0
+    """After the last knot the arm holds still at least / at most this long (s)."""
+    rest_speed: float = 0.005
+    """The object is at rest when its speed (m/s) and its angular speed × 0.1 m are below this."""
+    slip_limit_m: float = 0.01
+    slip_limit_rad: float = math.radians(10.0)
+    """A failed trial whose object slipped beyond either limit while carried (before any
+    collision) is a grasp failure."""
+    contact_dt: float = 0.002
+    """How often contacts are looked at (s); the rest of the watch, pictures and the end test too."""
+    sample_dt: float = 0.005
+    """How often slip is sampled (s)."""
+    fps: float = 20.0
+    """Pictures per simulated second."""
+    width: int = 480
+    height: int = 360
+
+
+@dataclass
+class _Watch:
+    """What the run loop gathers."""
+
+    ref_rel: np.ndarray | None = None
+    slip_m: float = 0.0
+    slip_rad: float = 0.0
+    slip_exceeded_t: float | None = None
+    fingers: set[int] = field(default_factory=set)
+    """Finger geoms seen touching the object around the end of the closing segment."""
+    clear_since: float | None = None
+    lift_off_t: float | None = None
+    contacts: dict[int, list] = field(default_factory=dict)
+    """Contact pair code (see :class:`_Geoms`) → [first t, last t, depth, phase, collision]."""
+    first_collision: tuple[float, str, str, str] | None = None
+
+
+def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: str | Path | None = None,
+                  frames: str | Path | None = None, spec: TaskSpec | None = None,
+                  options: SimOptions = SimOptions()) -> SimulationResult:
+    """Execute ``traj`` in MuJoCo with the true object of ``truth`` (a ``*.truth.npz`` or a loaded
+    :class:`TrueObject`) and judge the outcome (see docs/physics.md).
+
+    ``spec``: the task (default: the spec embedded in the trajectory). ``video``: an ``.mp4``/``.gif``
+    to write; ``frames``: a folder for PNG frames. Raises ``InputError`` (exit 3) for unusable
+    inputs; a physical failure is a result (``success=False``), not an exception.
+    """
+    t_wall = time.perf_counter()
+    times: dict[str, float] = {}
+    if video is not None:
+        from kpamctl.sim.video import check_video_target
+
+        check_video_target(Path(video))
+    if frames is not None and Path(frames).exists() and not Path(frames).is_dir():
+        raise InputError(f"{frames}: --frames needs a folder, and this is a file")
+    task = spec if spec is not None else spec_of(traj)
+    robot = load_robot(task.robot)
+    if list(robot.joint_names) != list(traj.joint_names):
+        raise InputError(f"trajectory joints {traj.joint_names} do not match robot '{task.robot.name}' {list(robot.joint_names)}")
+    if traj.T_ee_object is None:
+        raise InputError("the trajectory carries no grasp (grasp.T_ee_object); nothing to execute")
+    sched = schedule_of(traj)
+    obj = truth if isinstance(truth, TrueObject) else load_true_object(truth, options.object_mass)
+    if options.object_mass is not None and isinstance(truth, TrueObject):
+        obj = replace(obj, mass=options.object_mass)
+    times["load"] = time.perf_counter() - t_wall
+
+    t = time.perf_counter()
+    if options.grip_force is not None and not options.grip_force > 0:
+        raise InputError(f"grip force must be > 0 N, got {options.grip_force}")
+    pictures: list[np.ndarray] | None = [] if (video is not None or frames is not None) else None
+    scene = build_scene(task, robot, obj, timestep=options.timestep, friction=options.friction,
+                        grip_force=options.grip_force, visual=pictures is not None)
+    model = scene.model()
+    data = mujoco.MjData(model)
+    times["export"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    watch = _run(model, data, scene, sched, obj, options, pictures)
+    times["simulate"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    result = _judge(task, robot, traj, sched, obj, model, data, scene, watch, options)
+    times["judge"] = time.perf_counter() - t
+    if pictures is not None:
+        t = time.perf_counter()
+        from kpamctl.sim.video import write_frames, write_video
+
+        if frames is not None:
+            result.frames_written += write_frames(pictures, Path(frames))
+        if video is not None:
+            result.frames_written += write_video(pictures, Path(video), options.fps)
+        times["pictures"] = time.perf_counter() - t
+    result.times_s = {k: round(v, 4) for k, v in times.items()}
+    result.wall_time_s = time.perf_counter() - t_wall
+    return result
+
+
+def spec_of(traj: Trajectory, traj_path: str | Path = "trajectory", spec_path: str | Path | None = None) -> TaskSpec:
+    """The task to simulate: ``spec_path``, else the spec embedded in the trajectory, else the file
+    it names (as ``kpamctl check`` chooses); ``traj_path`` names the trajectory in messages."""
+    from kpamctl.eval.dense_check import _spec_for
+
+    return _spec_for(traj, traj_path, spec_path)
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+
+
+class _Geoms:
+    """Who owns each geom: robot (0), scene (1), object (2), visual only (3).
+
+    A contact with the scene is coded ``mover · n + scene geom``, ``mover`` being 0 for any object
+    box and 1 + the geom id for a robot geom (``n``: number of geoms).
+    """
+
+    def __init__(self, model, scene: SimScene):
+        names = [model.geom(i).name for i in range(model.ngeom)]
+        self.names, self.n = names, len(names)
+        self.owner = np.array([0 if n.startswith("robot/") else 3 if n == "object/visual" else 2 if n.startswith("object/")
+                               else 1 for n in names])
+        self.scene = self.owner == 1
+        self.mover = np.where(self.owner == 2, 0, np.where(self.owner == 0, np.arange(self.n) + 1, -1))
+        self.finger = np.zeros(model.ngeom, dtype=bool)
+        for g in scene.finger_geoms:
+            self.finger[model.geom(g).id] = True
+
+    def pair(self, code: int) -> tuple[str, str]:
+        """(robot geom or "object", scene geom) of a contact code."""
+        mover, fixed = divmod(code, self.n)
+        return ("object" if mover == 0 else self.names[mover - 1]), self.names[fixed]
+
+
+def _run(model, data, scene: SimScene, sched: Schedule, obj: TrueObject, options: SimOptions,
+         pictures: list[np.ndarray] | None) -> _Watch:
+    arm_q = np.array([model.joint(j).qposadr[0] for j in scene.arm_joints])
+    arm_a = np.array([model.actuator(j).id for j in scene.arm_joints])
+    arm_lead = -model.actuator_biasprm[arm_a, 2] / model.actuator_gainprm[arm_a, 0]  # kv / kp (s)
+    grip = scene.gripper
+    fing_q = np.array([model.joint(f.joint).qposadr[0] for f in grip.joints])
+    ratio = np.array([f.ratio for f in grip.joints])
+    offset = np.array([f.offset for f in grip.joints])
+    grip_a = model.actuator(grip.actuator).id
+    grip_ctrl = model.actuator_ctrlrange[grip_a, 0]
+    site = model.site(scene.ee_site).id
+    body = model.body(scene.object_body).id
+    obj_v = model.joint(scene.object_body).dofadr[0]
+    geoms = _Geoms(model, scene)
+
+    q0, _ = sched.reference(0.0)
+    data.qpos[arm_q] = q0
+    data.qpos[fing_q] = offset + ratio * sched.opening[0]
+    data.ctrl[arm_a] = q0
+    grip_cmd = data.ctrl[grip_a] = grip.ctrl(sched.opening[0])
+    mujoco.mj_forward(model, data)
+
+    renderer = cam = None
+    if pictures is not None:
+        try:
+            renderer = mujoco.Renderer(model, options.height, options.width)
+        except Exception as exc:  # noqa: BLE001 - no GL context: say how to get one
+            raise InputError(f"cannot render pictures ({type(exc).__name__}: {exc}); rendering needs EGL "
+                             "(MUJOCO_GL=egl and libEGL) — run without --video/--frames for the physics alone") from None
+        cam = _camera_from_scene(model, obj)
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+
+    watch = _Watch()
+    fine_from, fine_to = sched.grip_start - 0.05, sched.release + 0.1  # while the grip holds: the fine step
+    next_sample = next_frame = next_contact = 0.0
+    end = sched.duration + options.max_settle_s
+    rest_since: float | None = None
+    while True:
+        now = data.time
+        q_ref, v_ref = sched.reference(now)
+        data.ctrl[arm_a] = q_ref + arm_lead * v_ref  # kp(q_ref − q) + kv(v_ref − q̇), inside the force limit
+        model.opt.timestep = options.grip_timestep if fine_from <= now < fine_to else options.timestep
+        target = grip_ctrl if sched.gripping(now) else grip.ctrl(sched.opening_at(now))
+        grip_cmd += float(np.clip(target - grip_cmd, -FINGER_SPEED * model.opt.timestep, FINGER_SPEED * model.opt.timestep))
+        data.ctrl[grip_a] = grip_cmd
+        mujoco.mj_step(model, data)
+        now = data.time
+        if now + 1e-9 < next_contact:
+            continue
+        next_contact = now + options.contact_dt
+        touched = _contacts(data, geoms, sched, watch, now)
+        if watch.lift_off_t is None and sched.grip_settled <= now < sched.release:
+            watch.clear_since = None if touched else (watch.clear_since if watch.clear_since is not None else now)
+            if watch.clear_since is not None and now - watch.clear_since >= LIFT_CLEAR_S:
+                watch.lift_off_t = watch.clear_since
+        if now >= next_sample:
+            next_sample = now + options.sample_dt
+            _sample(data, site, body, sched, watch, options, now, geoms)
+        if renderer is not None and now >= next_frame:
+            next_frame = now + 1.0 / options.fps
+            renderer.update_scene(data, camera=cam)
+            pictures.append(renderer.render().copy())
+        if now >= sched.duration:
+            v = data.qvel[obj_v:obj_v + 6]
+            at_rest = np.linalg.norm(v[:3]) < options.rest_speed and 0.1 * np.linalg.norm(v[3:]) < options.rest_speed
+            rest_since = (rest_since if rest_since is not None else now) if at_rest else None
+            if rest_since is not None and now - rest_since >= 0.2 and now >= sched.duration + options.min_settle_s:
+                break
+            if now >= end:
+                break
+    if renderer is not None:
+        renderer.close()
+    return watch
+
+
+def _camera_from_scene(model, obj: TrueObject):
+    cam = mujoco.MjvCamera()
+    centre = obj.T_world_object[:3, 3]
+    cam.lookat[:] = [centre[0], centre[1] + 0.15, 0.15]
+    cam.distance, cam.azimuth, cam.elevation = 1.6, -30.0, -25.0
+    return cam
+
+
+def _contacts(data, geoms: _Geoms, sched: Schedule, watch: _Watch, now: float) -> bool:
+    """Record this step's contacts with the scene (by pair code, see :class:`_Geoms`); whether the
+    object touches the scene."""
+    n = data.ncon
+    if n == 0:
+        return False
+    c = data.contact
+    g = np.asarray(c.geom[:n])
+    first_fixed = geoms.scene[g[:, 0]]
+    fixed = np.where(first_fixed, g[:, 0], g[:, 1])
+    mover = geoms.mover[np.where(first_fixed, g[:, 1], g[:, 0])]
+    keep = (first_fixed ^ geoms.scene[g[:, 1]]) & (mover >= 0)
+    if not keep.any():
+        return False
+    codes_all = mover[keep] * geoms.n + fixed[keep]
+    depth = -np.asarray(c.dist[:n])[keep]
+    lo, hi = codes_all.min(), codes_all.max()
+    if lo == hi:  # the usual case: one pair (the object on its support)
+        codes, deepest_of = [int(lo)], [float(depth.max())]
+    else:
+        uniq, inverse = np.unique(codes_all, return_inverse=True)
+        codes = [int(u) for u in uniq]
+        deepest_of = np.full(len(uniq), -np.inf)
+        np.maximum.at(deepest_of, inverse, depth)
+    held_airborne = watch.lift_off_t is not None and now < sched.release
+    for code, deepest in zip(codes, deepest_of):
+        collision = code >= geoms.n or held_airborne  # the robot against the scene, or the object in the air
+        rec = watch.contacts.get(code)
+        if rec is None:
+            watch.contacts[code] = [now, now, max(0.0, float(deepest)), sched.phase_at(now), collision]
+        else:
+            rec[1], rec[2], rec[4] = now, max(rec[2], float(deepest)), rec[4] or collision
+        if collision and watch.first_collision is None:
+            watch.first_collision = (now, *geoms.pair(code), sched.phase_at(now))
+    return int(lo) < geoms.n
+
+
+def _pose(pos, mat) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(mat).reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
+def _scene_touching(data, geoms: _Geoms) -> set[str]:
+    """Scene primitives touching the object now."""
+    g = np.asarray(data.contact.geom[:data.ncon])
+    o = geoms.owner[g]
+    scene = np.concatenate([g[(o[:, 0] == 2) & (o[:, 1] == 1), 1], g[(o[:, 1] == 2) & (o[:, 0] == 1), 0]])
+    return {geoms.names[int(b)] for b in scene}
+
+
+def _fingers_touching(data, geoms: _Geoms) -> set[int]:
+    """Finger geoms touching the object now."""
+    g = np.asarray(data.contact.geom[:data.ncon])
+    o = geoms.owner[g]
+    fingers = np.concatenate([g[(o[:, 0] == 2) & geoms.finger[g[:, 1]], 1], g[(o[:, 1] == 2) & geoms.finger[g[:, 0]], 0]])
+    return {int(f) for f in fingers}
+
+
+def _sample(data, site: int, body: int, sched: Schedule, watch: _Watch, options: SimOptions, now: float, geoms: _Geoms) -> None:
+    if abs(now - sched.grip_settled) <= FINGER_WINDOW_S:
+        watch.fingers |= _fingers_touching(data, geoms)
+    if not (sched.grip_settled <= now < sched.release):
+        return
+    T_ee = _pose(data.site_xpos[site], data.site_xmat[site])
+    T_obj = _pose(data.xpos[body], data.xmat[body])
+    rel = np.linalg.inv(T_ee) @ T_obj
+    if watch.ref_rel is None:
+        watch.ref_rel = rel
+    d = float(np.linalg.norm(rel[:3, 3] - watch.ref_rel[:3, 3]))
+    R = watch.ref_rel[:3, :3].T @ rel[:3, :3]
+    ang = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    watch.slip_m, watch.slip_rad = max(watch.slip_m, d), max(watch.slip_rad, ang)
+    if watch.slip_exceeded_t is None and (d > options.slip_limit_m or ang > options.slip_limit_rad):
+        watch.slip_exceeded_t = now
+
+
+# ---------------------------------------------------------------------------------------------
+# the verdict
+
+
+def _judge(task: TaskSpec, robot: RobotModel, traj: Trajectory, sched: Schedule, obj: TrueObject, model, data,
+           scene: SimScene, watch: _Watch, options: SimOptions) -> SimulationResult:
+    geoms = _Geoms(model, scene)
+    body = model.body(scene.object_body).id
+    T_final = _pose(data.xpos[body], data.xmat[body])
+    place = [k for k in traj.knots if k.phase == "place"]
+    q_place = place[-1].q if place else traj.knots[-1].q
+    T_planned = robot.ee_pose(q_place) @ traj.T_ee_object @ obj.T_world_object
+    offset_xy = float(np.linalg.norm(T_final[:2, 3] - T_planned[:2, 3]))
+
+    T0 = obj.T_world_object
+    knot = PoseKnot(task, T_final @ np.linalg.inv(T0), obj.world_keypoints(T0), obj.world_vertices(T0))
+    target = target_of(task)
+    errors = place_errors(task, knot, target)
+    touching_scene = _scene_touching(data, geoms)
+    on_target, why_not = at_target(task, target, obj.world_vertices(T_final), touching_scene)
+    upright = all(e.holds for e in errors if e.judged)
+    v = data.qvel[model.joint(scene.object_body).dofadr[0]:][:6]
+    settled = bool(np.linalg.norm(v[:3]) < options.rest_speed and 0.1 * np.linalg.norm(v[3:]) < options.rest_speed)
+
+    touching = len(watch.fingers)
+    grasped = touching >= min(2, len(scene.gripper.joints)) and watch.lift_off_t is not None
+    grasp_t = sched.grip_settled if not grasped else watch.slip_exceeded_t
+    collision_t = watch.first_collision[0] if watch.first_collision else None
+    hanging = target is not None and target.kind == "rack"  # a hanging object may still swing
+    problems: list[str] = []
+    if collision_t is not None:
+        t_c, a, b, phase = watch.first_collision
+        problems.append(f"collision: {a} touched {b} at t={t_c:.2f} s ({phase})")
+    if not on_target:
+        problems.append(f"not at the target: {why_not}")
+    elif not upright:
+        bad = [f"{e.label} {e.value:.1f} {e.unit} (tolerance {e.tolerance:g})" for e in errors if e.judged and not e.holds]
+        problems.append(f"not at the target: {'; '.join(bad)}")
+    elif not settled and not hanging:
+        problems.append("the object was still moving when the simulation ended")
+    judged = [e.label.split(" ", 1)[0] for e in errors if e.judged]
+    failure, reason = None, (target.describe() if target else "placed") + ("; " + ", ".join(judged) + (" holds" if len(judged) == 1 else " hold") if judged else "")
+    if not grasped or problems:
+        # the class of a failure: the grasp's, when it missed or slipped before any collision
+        if grasp_t is not None and (collision_t is None or grasp_t <= collision_t):
+            failure = GRASP_FAILURE
+            if not grasped:
+                reason = (f"missed: {touching} finger(s) on the object when the grip closed"
+                          if touching < 2 else "missed: the object never left its support")
+            else:
+                reason = (f"slipped: {watch.slip_m * 1000:.1f} mm / {math.degrees(watch.slip_rad):.1f}° relative to the "
+                          f"gripper (limits {options.slip_limit_m * 1000:.0f} mm / {math.degrees(options.slip_limit_rad):.0f}°)")
+            reason = "; ".join([reason] + problems)
+        else:
+            failure, reason = EXECUTION_FAILURE, "; ".join(problems)
+
+    contacts = [SceneContact(*geoms.pair(code), r[0], r[1], r[2], r[3], bool(r[4]))
+                for code, r in sorted(watch.contacts.items(), key=lambda kv: kv[1][0])]
+    return SimulationResult(
+        success=failure is None,
+        failure=failure,
+        reason=reason,
+        final_pose=T_final.tolist(),
+        final_keypoints={k: v.tolist() for k, v in obj.world_keypoints(T_final).items()},
+        place_offset_m=offset_xy,
+        place_errors=errors,
+        target=target.describe() if target else "",
+        on_target=on_target,
+        upright_ok=upright,
+        settled=settled,
+        grasped=grasped,
+        slip_m=watch.slip_m,
+        slip_rad=watch.slip_rad,
+        collision=collision_t is not None,
+        contacts=contacts,
+        sim_time_s=float(data.time),
+    )
