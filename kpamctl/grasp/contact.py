@@ -2,8 +2,9 @@
 
 The pads are flat and move along the tool frame's x: closing from ``opening``, each stops on the
 extreme surface points (along x) inside the window between the pads (:class:`PadRegion`). The
-contact patch on a side is the surface samples within ``tol`` of that extreme whose outward normal
-faces the pad; the contact's angle is the angle between the patch's mean outward normal and the
+contact patch on a side is the surface samples whose outward normal faces the pad within ``tol``
+of the extreme of either half of the pad's face (a rigid flat pad bridging a concave surface rests
+near both its edges); the contact's angle is the angle between the patch's mean outward normal and the
 closing line (0 for a perfectly antipodal pair; a grasp holds without slipping while it is inside
 the friction cone, atan(μ)).
 
@@ -27,6 +28,9 @@ FRICTION_CONE = math.atan(FRICTION)
 """rad (≈ 26.6°): the friction cone's half-angle, the largest contact angle that holds."""
 TRUE_SAMPLES = 20000
 """Samples of a true mesh for judging a grasp's contacts."""
+BRIDGE = 0.004
+"""m: a pad half whose extreme lies this close behind the pad's first contact is reached too (the
+object turns a little in the closing grip until the rigid pad rests on both)."""
 TRUE_PATCH = 0.0015
 """m: true-surface samples this close to a pad's stopping plane form its contact patch."""
 
@@ -66,8 +70,19 @@ def pad_contacts(surface: Surface, T_world_ee: np.ndarray, region: PadRegion, op
         return None
     lo, hi = float(S[window, 0].min()), float(S[window, 0].max())
     angles, counts, spreads = [], [], []
-    for side, near in ((-1.0, S[:, 0] <= lo + tol), (1.0, S[:, 0] >= hi - tol)):
-        patch = window & near & (side * nx > 0)
+    halves = (S[:, 1] < 0.0, S[:, 1] >= 0.0)
+    for side in (-1.0, 1.0):
+        # a rigid flat pad rests on the extreme point of each half of its face (across y): on a
+        # convex surface both are its one contact; on a concave one (a mug's inner wall) the pad
+        # bridges the hollow and touches near both edges, and the object settles between them
+        front = float((side * S[window & (side * nx > 0), 0]).max(initial=-np.inf))
+        patch = np.zeros(len(S), bool)
+        for half in halves:
+            facing = window & half & (side * nx > 0)
+            if facing.any():
+                extreme = float((side * S[facing, 0]).max())
+                if extreme >= front - BRIDGE:  # the object turns onto this edge too
+                    patch |= facing & (side * S[:, 0] >= extreme - tol)
         if not patch.any():
             return None
         n = normals[patch].mean(axis=0)

@@ -8,6 +8,7 @@ whose SQP ends feasible gives the plan; otherwise the report says which terms st
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,20 +205,47 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
         q_ref=np.asarray(task.start_q) if task is not None else None)
 
 
+FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])
+"""Half a turn about the tool z: a parallel-jaw grasp with its fingers swapped, the same grasp."""
+
+
+def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray | None) -> tuple[GraspCandidate, np.ndarray] | None:
+    """The candidate, or its finger-swapped twin (:data:`FLIP_ABOUT_APPROACH`), whichever IK
+    reaches with the least joint turn from ``q_start`` (rad, largest joint), with its IK
+    configuration; None when neither is reachable. Seeds: ``q_start``, then the joint ranges'
+    middle. The turn matters: the last joint turning half a revolution from the start to the
+    pregrasp leaves the SQP no feasible step within the per-segment joint limit."""
+    mid = np.asarray(robot.lower + robot.upper) / 2
+    seeds = [mid] if q_start is None else [np.asarray(q_start, float), mid]
+    best = None
+    for T in (cand.T_world_ee, cand.T_world_ee @ FLIP_ABOUT_APPROACH):
+        for q0 in seeds:
+            ik = solve_ik(robot, T, q0, max_iterations=60)
+            if ik.success:
+                turn = float(np.abs(ik.q - seeds[0]).max())
+                if best is None or turn < best[0]:
+                    best = (turn, T, ik.q)
+                break
+    if best is None:
+        return None
+    return dataclasses.replace(cand, T_world_ee=best[1]), best[2]
+
+
 def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: CollisionWorld, bodies,
-                        enough: int = 3) -> list[tuple[GraspCandidate, float]]:
+                        enough: int = 3, q_start: np.ndarray | None = None) -> list[tuple[GraspCandidate, float]]:
     """Candidates with the room (m) between the open hand and the object at the grasp pose, those
     with at least HAND_OBJECT_MIN first (in their own order), then the rest by room; unreachable
-    grasps are dropped. Stops looking once ``enough`` roomy ones are found."""
+    grasps are dropped, and each is turned to its finger-swapped twin when that needs less joint
+    motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found."""
     kin = robot.kinematics()
     obj = ObjectState(tuple(bodies))
     roomy, tight = [], []
-    q = np.asarray(robot.lower + robot.upper) / 2
     for cand in grasps:
-        ik = solve_ik(robot, cand.T_world_ee, q, max_iterations=60)
-        if not ik.success:
+        found = reachable_grasp(robot, cand, q_start)
+        if found is None:
             continue
-        kin.update(ik.q, cand.open_width)
+        cand, q = found
+        kin.update(q, cand.open_width)
         rows = [r.distance for r in world.query(kin, obj, margin=0.05) if r.a in world.hand_labels and r.b.startswith("object/")]
         room = min(rows, default=0.05)
         (roomy if room >= HAND_OBJECT_MIN else tight).append((cand, room))
@@ -395,8 +423,13 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     best_place = None
     ik_time = sqp_time = 0.0
     t = time.perf_counter()
-    grasps = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps)
+    n_candidates = len(grasps)
+    grasps = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps, q_start=task.start_q)
     ik_time += time.perf_counter() - t
+    if not grasps:
+        report.times["ik"] = ik_time
+        report.message = f"no grasp candidate is reachable: none of the {n_candidates} has an IK solution (is the object within the robot's reach?)"
+        return PlanResult(None, report)
     for rank, (cand, room) in enumerate(grasps[:max_grasps]):
         if time.perf_counter() > deadline:
             report.message = "time limit reached"
