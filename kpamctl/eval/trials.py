@@ -37,7 +37,7 @@ from kpamctl.errors import InputError, KpamError
 from kpamctl.fileio import write_atomic
 
 OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure")
-TRIAL_VERSION = 1
+TRIAL_VERSION = 2
 
 
 @dataclass
@@ -56,6 +56,7 @@ class TrialResult:
     true_min_clearance: dict[str, Any] = field(default_factory=dict)
     place: dict[str, bool] = field(default_factory=dict)
     grasp: dict[str, float] = field(default_factory=dict)
+    grasp_angle_deg: float | None = None
     trajectory: str = ""
     page: str = ""
     physics: dict[str, Any] | None = None
@@ -133,9 +134,16 @@ def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str,
         "place": {k: bool(v) for k, v in report.place.items()},
         "grasp": {k: (round(float(v), 6) if np.isfinite(v) else None) for k, v in report.grasp.items()},
     }
+    details["grasp_angle_deg"] = round(float(np.degrees(report.grasp_angle)), 2) if report.grasp_angle is not None and np.isfinite(report.grasp_angle) else None
     if not report.grasp_ok:
+        from kpamctl.eval.dense_check import GRASP_TOUCH
+        from kpamctl.grasp.contact import FRICTION_CONE
+
         far = max(report.grasp.items(), key=lambda kv: kv[1])
-        return "grasp failure", f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
+        if far[1] > GRASP_TOUCH:
+            return "grasp failure", f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
+        angle = "no pad contact facing it" if details["grasp_angle_deg"] is None else f"{details['grasp_angle_deg']:.0f}° off antipodal"
+        return "grasp failure", f"pad contacts on the true surface: {angle} (friction cone {np.degrees(FRICTION_CONE):.1f}°)", details
     if report.violations:
         v = min(report.violations, key=lambda p: p.distance - p.required)
         return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {v.required * 1000:.1f})", details
@@ -210,6 +218,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         trial.outcome, trial.reason, details = _judge(traj_path, spec_path, res.truth_path)
         trial.times_s["check"] = round(time.perf_counter() - t0, 4)
         trial.true_min_clearance, trial.place, trial.grasp = details["true_min_clearance"], details["place"], details["grasp"]
+        trial.grasp_angle_deg = details["grasp_angle_deg"]
         if physics:
             trial.physics = _simulate(traj_path, res.truth_path)
         if pages and not trial.success:
