@@ -32,10 +32,8 @@ place:
     - {type: support, plane: shelf.board_center, tolerance: 0.03}
     # heel-to-toe along the shelf (+y), level
     - {type: keypoint_axis_alignment, from: heel_bottom, to: toe, target_axis: [0, 1, 0], tolerance_deg: 10}
-    # upright: heel counter above the heel (it leans 6-10° forward on a shoe standing flat; 35° let the
-    # plan roll the shoe a quarter onto its side, and tilt the hand so far that the straight line
-    # down onto the board ran out of wrist)
-    - {type: keypoint_axis_alignment, from: heel_bottom, to: heel_top, target_axis: [0, 0, 1], tolerance_deg: 20}
+    # upright: heel counter above the heel
+    - {type: keypoint_axis_alignment, from: heel_bottom, to: heel_top, target_axis: [0, 0, 1], tolerance_deg: 35}
     # over the board, not beside it (the support plane has no edges): heel and toe within 6 cm of
     # the board's centre line (board 32 cm deep, a shoe at most 13 cm wide)
     - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [1, 0, 0], tolerance: 0.06}

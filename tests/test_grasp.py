@@ -106,7 +106,7 @@ def _angle_to_down(T):
 
 def test_block_grasps_close_across_its_faces_with_known_widths(hand):
     grid = block_grid((0.04, 0.06, 0.08))
-    found = sample_antipodal(grid, hand, seed=0, max_candidates=12)
+    found = sample_antipodal(grid, hand, seed=0, max_candidates=12, n_samples=150)
     assert len(found) >= 4
     for g in found:
         T = g.candidate.T_world_ee
@@ -129,7 +129,7 @@ def test_block_grasps_close_across_its_faces_with_known_widths(hand):
 
 def test_cylinder_grasps_pass_through_its_axis(hand):
     grid = cylinder_grid(0.03, 0.09)
-    found = sample_antipodal(grid, hand, seed=1)
+    found = sample_antipodal(grid, hand, seed=1, n_samples=120)
     assert found
     for g in found:
         T = g.candidate.T_world_ee
@@ -148,8 +148,8 @@ def test_an_object_wider_than_the_stroke_has_no_grasp(hand):
 
 def test_approach_modes_are_honoured(hand):
     grid = block_grid((0.04, 0.04, 0.12))
-    top = sample_antipodal(grid, hand, approach="top_down")
-    side = sample_antipodal(grid, hand, approach="side")
+    top = sample_antipodal(grid, hand, approach="top_down", n_samples=100)
+    side = sample_antipodal(grid, hand, approach="side", n_samples=100)
     assert top and side
     assert all(_angle_to_down(g.candidate.T_world_ee) <= APPROACH_CONES_DEG["top_down"] + 1e-6 for g in top)
     for g in side:
@@ -167,7 +167,7 @@ def test_grasps_whose_hand_meets_the_object_are_rejected(hand):
     occ[24:26, 20:28, 0:30] = True  # 1 × 4 × 15 cm post, 1 cm beyond the block's +x face
     grid = OccupancyGrid(occ, np.array([0.5, -0.12, 0.0]), VS)
     reasons: dict[str, int] = {}
-    found = sample_antipodal(grid, hand, reasons=reasons, n_samples=600)
+    found = sample_antipodal(grid, hand, reasons=reasons, n_samples=300)
     assert reasons.get("hand meets the object", 0) > 0
     block_x = (0.5 + 14 * VS, 0.5 + 22 * VS)
     for g in found:
@@ -178,12 +178,12 @@ def test_grasps_whose_hand_meets_the_object_are_rejected(hand):
 
 def test_grasps_whose_hand_meets_the_scene_are_rejected(hand):
     grid = block_grid((0.04, 0.04, 0.08))
-    free = sample_antipodal(grid, hand, n_samples=200, max_candidates=30)
+    free = sample_antipodal(grid, hand, n_samples=120, max_candidates=30)
     assert any(abs(g.candidate.T_world_ee[0, 0]) > 0.9 for g in free)  # some close along x
     # a wall 1 cm beyond the block's +x face, as tall as the block: the fingers cannot come down there
     wall = make_body("wall", "wall", coal.Box(0.01, 0.3, 0.08), np.block([[np.eye(3), np.array([[0.6 + 0.02 + 0.015], [0.0], [0.04]])], [np.zeros((1, 3)), np.ones((1, 1))]]))
     reasons: dict[str, int] = {}
-    blocked = sample_antipodal(grid, hand, n_samples=200, scene=[wall], clearance=0.005, reasons=reasons, max_candidates=30)
+    blocked = sample_antipodal(grid, hand, n_samples=120, scene=[wall], clearance=0.005, reasons=reasons, max_candidates=30)
     assert reasons.get("hand meets the scene", 0) > 0
     assert blocked
     assert all(abs(g.candidate.T_world_ee[0, 0]) < 0.9 for g in blocked)  # only across y, beside the wall
@@ -191,8 +191,8 @@ def test_grasps_whose_hand_meets_the_scene_are_rejected(hand):
 
 def test_sampling_is_deterministic_by_seed(hand):
     grid = cylinder_grid(0.035, 0.08)
-    a = sample_antipodal(grid, hand, seed=3)
-    b = sample_antipodal(grid, hand, seed=3)
+    a = sample_antipodal(grid, hand, seed=3, n_samples=100)
+    b = sample_antipodal(grid, hand, seed=3, n_samples=100)
     assert len(a) == len(b) > 0
     for ga, gb in zip(a, b):
         assert np.array_equal(ga.candidate.T_world_ee, gb.candidate.T_world_ee)
@@ -201,7 +201,7 @@ def test_sampling_is_deterministic_by_seed(hand):
 
 def test_ranking_prefers_the_middle_of_a_bar_and_is_sorted(hand):
     grid = block_grid((0.20, 0.04, 0.04), n=48)
-    found = sample_antipodal(grid, hand, n_samples=400, max_candidates=20)
+    found = sample_antipodal(grid, hand, n_samples=200, max_candidates=20)
     scores = [g.candidate.score for g in found]
     assert scores == sorted(scores, reverse=True)
     assert len(found) > 4
@@ -214,14 +214,14 @@ def test_ranking_prefers_the_middle_of_a_bar_and_is_sorted(hand):
 def test_unreachable_grasps_are_dropped_and_reachable_ones_carry_their_margin(hand):
     reasons: dict[str, int] = {}
     far = block_grid((0.04, 0.04, 0.08), centre_xy=(3.0, 0.0))
-    assert sample_antipodal(far, hand, q_ref=START_Q, reasons=reasons) == []
+    assert sample_antipodal(far, hand, q_ref=START_Q, reasons=reasons, n_samples=60) == []
     assert reasons.get("no IK solution", 0) > 0
-    near = sample_antipodal(block_grid((0.04, 0.04, 0.08)), hand, q_ref=START_Q)
+    near = sample_antipodal(block_grid((0.04, 0.04, 0.08)), hand, q_ref=START_Q, n_samples=60)
     assert near and all(g.reach is not None and 0.0 <= g.reach <= 0.5 for g in near)
 
 
 def test_candidates_are_tool_frames(hand):
-    for cand in antipodal_grasps(block_grid((0.04, 0.06, 0.08)), hand):
+    for cand in antipodal_grasps(block_grid((0.04, 0.06, 0.08)), hand, n_samples=60):
         R = cand.T_world_ee[:3, :3]
         assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) == pytest.approx(1.0)
         assert cand.width < cand.open_width

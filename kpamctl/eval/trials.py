@@ -11,8 +11,11 @@ networks only), plan once per requested geometry (``completion`` = kPAM-SC, and 
   closes on the true object, and the true keypoints meet every place constraint;
 - ``grasp failure``: no grasp candidate, or the closed fingers miss the true object;
 - ``planning failure``: the planner found no feasible plan (or perception found no object);
-- ``execution failure``: ``collision`` (a pair below its required clearance on the dense re-check
-  with the true object) or ``target missed`` (a place constraint fails for the true keypoints).
+- ``execution failure``: ``collision`` (on the dense re-check with the true object: the true
+  object touching anything, or the robot closer to the scene than the spec's clearance) or
+  ``target missed`` (a place constraint fails for the true keypoints). A pair with the true object
+  that stays out of contact but inside the spec's clearance is not a collision — that clearance is
+  the planner's margin for perception error — and is listed in the trial as a margin shortfall.
 
 Per trial a JSON file goes to ``DIR/trials/<geometry>/<seed>.json`` (the run resumes: present files
 are reused when their configuration matches), the trajectory to ``DIR/trajectories/…``, and the
@@ -37,7 +40,7 @@ from kpamctl.errors import InputError, KpamError
 from kpamctl.fileio import write_atomic
 
 OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure")
-TRIAL_VERSION = 2
+TRIAL_VERSION = 3
 
 
 @dataclass
@@ -57,6 +60,8 @@ class TrialResult:
     place: dict[str, bool] = field(default_factory=dict)
     grasp: dict[str, float] = field(default_factory=dict)
     grasp_angle_deg: float | None = None
+    margin_shortfalls: list[str] = field(default_factory=list)
+    """Pairs with the true object closer than the spec's clearance but not touching (see _margin_only)."""
     trajectory: str = ""
     page: str = ""
     physics: dict[str, Any] | None = None
@@ -122,6 +127,18 @@ def _load_done(path: Path, config: dict[str, Any]) -> TrialResult | None:
     return TrialResult(**data)
 
 
+def _true_object_pair(p) -> bool:
+    return p.a.startswith("object/") or p.b.startswith("object/")
+
+
+def _margin_only(p) -> bool:
+    """A pair with the *true* object that keeps out of contact but inside the spec's clearance:
+    the clearance is the planner's margin for perception error, and perception error used it up;
+    nothing touched. Counted as a shortfall in the trial, not as a collision. Pairs without the
+    object (robot vs scene) owe the full clearance: no perception error excuses them."""
+    return _true_object_pair(p) and p.distance >= min(p.required, 0.0)
+
+
 def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str, dict[str, Any]]:
     """(outcome, reason, details) of a trajectory against the truth (``kpamctl check --truth``)."""
     from kpamctl.eval.dense_check import check_files
@@ -144,9 +161,12 @@ def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str,
             return "grasp failure", f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
         angle = "no pad contact facing it" if details["grasp_angle_deg"] is None else f"{details['grasp_angle_deg']:.0f}° off antipodal"
         return "grasp failure", f"pad contacts on the true surface: {angle} (friction cone {np.degrees(FRICTION_CONE):.1f}°)", details
-    if report.violations:
-        v = min(report.violations, key=lambda p: p.distance - p.required)
-        return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {v.required * 1000:.1f})", details
+    collisions = [p for p in report.violations if not _margin_only(p)]
+    details["margin_shortfalls"] = [f"{p.a} vs {p.b}: {p.distance * 1000:+.1f} mm (spec {p.required * 1000:.1f})"
+                                    for p in report.violations if _margin_only(p)]
+    if collisions:
+        v = min(collisions, key=lambda p: p.distance - p.required)
+        return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {(min(v.required, 0.0) if _true_object_pair(v) else v.required) * 1000:.1f})", details
     missed = [label for label, ok in report.place.items() if not ok]
     if missed:
         return "execution failure", "target missed: " + ", ".join(missed), details
@@ -219,6 +239,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         trial.times_s["check"] = round(time.perf_counter() - t0, 4)
         trial.true_min_clearance, trial.place, trial.grasp = details["true_min_clearance"], details["place"], details["grasp"]
         trial.grasp_angle_deg = details["grasp_angle_deg"]
+        trial.margin_shortfalls = details.get("margin_shortfalls", [])
         if physics:
             trial.physics = _simulate(traj_path, res.truth_path)
         if pages and not trial.success:

@@ -245,6 +245,8 @@ def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: 
         if found is None:
             continue
         cand, q = found
+        if any(np.allclose(cand.T_world_ee, kept.T_world_ee, atol=1e-9) for kept, _ in (*roomy, *tight)):
+            continue  # both turns of one grasp were candidates: keep the one chosen once
         kin.update(q, cand.open_width)
         rows = [r.distance for r in world.query(kin, obj, margin=0.05) if r.a in world.hand_labels and r.b.startswith("object/")]
         room = min(rows, default=0.05)
