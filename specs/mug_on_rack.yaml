@@ -33,8 +33,10 @@ place:
   # peg's tip by the global clearance
   approach: {direction: [0.9848, 0, -0.1736], distance: 0.10}
   constraints:
-    # handle centre on the peg, 3 cm in from its tip (offset along the peg's own x axis)
-    - {type: point_to_point, keypoint: handle_center, target: rack.peg_tip, offset: [-0.03, 0, 0], tolerance: 0.01}
+    # handle centre on the peg, 3 cm in from its tip (offset along the peg's own x axis): within
+    # 8 mm across the peg, and anywhere from 0.5 to 5.5 cm in from the tip along it (the peg runs
+    # along world x, rising 10 degrees; where on the peg the handle hangs does not matter)
+    - {type: point_to_point, keypoint: handle_center, target: rack.peg_tip, offset: [-0.03, 0, 0], tolerance: [0.025, 0.008, 0.008]}
     # mug body hangs in the vertical plane across the peg, roughly upright
     - {type: point_to_plane, keypoint: top_center, target: rack.peg_tip, offset: [-0.03, 0, 0], plane_normal: [1, 0, 0], tolerance: 0.02}
     - {type: keypoint_axis_alignment, from: bottom_center, to: top_center, target_axis: [0, 0, 1], tolerance_deg: 30}

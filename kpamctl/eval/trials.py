@@ -40,7 +40,7 @@ from kpamctl.errors import InputError, KpamError
 from kpamctl.fileio import write_atomic
 
 OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure")
-TRIAL_VERSION = 3
+TRIAL_VERSION = 4
 
 
 @dataclass
@@ -167,7 +167,10 @@ def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str,
     if collisions:
         v = min(collisions, key=lambda p: p.distance - p.required)
         return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {(min(v.required, 0.0) if _true_object_pair(v) else v.required) * 1000:.1f})", details
-    missed = [label for label, ok in report.place.items() if not ok]
+    # a spec `clearance` term with the true object is judged by the dense check above (contact
+    # fails it, a shortfall inside the margin does not); the other place terms by the true keypoints
+    missed = [label for label, ok in report.place.items() if not ok and not label.startswith("clearance")]
+    details["margin_shortfalls"] += [f"place term {label}" for label, ok in report.place.items() if not ok and label.startswith("clearance")]
     if missed:
         return "execution failure", "target missed: " + ", ".join(missed), details
     return "success", "", details
