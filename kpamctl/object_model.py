@@ -44,6 +44,9 @@ class ObjectModel:
     envelope: OccupancyGrid | None = None
     """The collision envelope (openings capped) when known separately from ``occupancy`` (the
     walls); otherwise the planner caps ``occupancy`` itself."""
+    grasp_geometry: OccupancyGrid | None = None
+    """Where grasps are sampled when that differs from the planning geometry (the keypoints-only
+    baseline grasps what the camera saw but plans with no geometry); None: the usual grids."""
 
 
 def _fail(path: Path, message: str, where: str = "$") -> InputError:

@@ -224,7 +224,13 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
             trial.reason = f"object model: {exc}"
             continue
         t0 = time.perf_counter()
-        planned = plan(task, obj)
+        try:
+            planned = plan(task, obj)
+        except KpamError as exc:  # a pre-flight check refused this object model (exit 4 in `plan`)
+            trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
+            trial.outcome = "grasp failure" if "grasp" in str(exc) else "planning failure"
+            trial.reason = f"pre-flight: {exc}"
+            continue
         trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
         rep = planned.report
         trial.plan_status, trial.route, trial.violated = rep.status, rep.route, list(rep.violated)

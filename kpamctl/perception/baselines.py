@@ -70,7 +70,7 @@ def keypoints_only_object(p) -> ObjectModel:
     # inflates envelopes by a voxel and a half: 1.5 mm here)
     envelope = OccupancyGrid(np.ones((1, 1, 1), bool), lowest - half, KEYPOINT_CUBE)
     return ObjectModel(p.category, keypoints, pieces, {}, [], observed, None, str(p.frame_path),
-                       expected_error=_errors(p), envelope=envelope)
+                       expected_error=_errors(p), envelope=envelope, grasp_geometry=observed)
 
 
 def template_object(p, seed: int = 0) -> ObjectModel:

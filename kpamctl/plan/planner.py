@@ -196,7 +196,8 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
         if rim:
             return rim
     # across the body, not into cavities: the envelope (perception's, or the occupancy capped)
-    solid = obj.envelope if obj.envelope is not None else cap_cavities(obj.occupancy)
+    solid = (obj.grasp_geometry if obj.grasp_geometry is not None
+             else obj.envelope if obj.envelope is not None else cap_cavities(obj.occupancy))
     return antipodal_grasps(
         solid, Hand(robot), surface=grid_surface(solid), approach=approach,
         pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,

@@ -177,9 +177,9 @@ def check_grasps(grasps: Sequence, obj: ObjectModel, robot: RobotModel) -> list:
     raise PreflightError(
         "grasp",
         f"no grasp candidate the gripper can open around: the {robot.name} gripper opens {robot.max_opening * 1000:.0f} mm, "
-        f"and no wall or rim near the top of the {obj.category} ({across[0] * 1000:.0f} × {across[1] * 1000:.0f} mm across) "
-        f"is thin enough to straddle with room for both fingers{wide}",
-        hint="use an object with a graspable rim or wall (a top-down grasp straddles one), give grasps in the object file, "
+        f"and neither a wall or rim near the top of the {obj.category} ({across[0] * 1000:.0f} × {across[1] * 1000:.0f} mm across) "
+        f"thin enough to straddle nor a side narrow enough to grip across leaves room for both fingers{wide}",
+        hint="use an object with a graspable rim, wall or narrow side, give grasps in the object file, "
              "or a robot whose gripper opens wider",
         details={"max_opening": robot.max_opening, "top_extent": across.tolist(), "candidates": len(grasps)},
     )
