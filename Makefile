@@ -19,9 +19,9 @@ $(STAMP): pyproject.toml scripts/ensure-system-deps.sh
 demo: setup
 	$(KPAM) validate specs/*.yaml
 	mkdir -p out/demo
-	$(KPAM) plan specs/mug_in_box.yaml --rgbd examples/mug_in_box.npz -o out/demo/trajectory.json
+	$(KPAM) plan specs/mug_in_box.yaml --rgbd examples/mug_in_box.npz -o out/demo/trajectory.json --viz out/demo/plan.html
 	$(KPAM) check out/demo/trajectory.json --truth examples/mug_in_box.truth.npz
-	@echo "demo outputs: out/demo/trajectory.json (judged above against examples/mug_in_box.truth.npz)"
+	@echo "demo outputs: out/demo/trajectory.json (judged above against examples/mug_in_box.truth.npz), out/demo/plan.html (open it in a browser)"
 
 test: setup
 	$(PY) -m pytest -q
