@@ -485,13 +485,13 @@ def simulate(
     try:
         from kpamctl.sim import SimOptions, simulate_plan
         from kpamctl.sim.report import text_lines
-        from kpamctl.sim.simulate import spec_of
+        from kpamctl.plan.embed import spec_for
     except ImportError as exc:
         raise InputError(f"simulate needs the physics extra (pip install 'kpamctl[physics]'): {exc}") from None
     from kpamctl.plan.trajectory import load_trajectory
 
     traj = load_trajectory(trajectory)
-    result = simulate_plan(traj, truth, video=video, frames=frames, spec=spec_of(traj, trajectory, spec),
+    result = simulate_plan(traj, truth, video=video, frames=frames, spec=spec_for(traj, trajectory, spec),
                            options=SimOptions(grip_force=grip_force))
     if format is OutputFormat.json:
         typer.echo(json.dumps(result.to_dict(), indent=2))

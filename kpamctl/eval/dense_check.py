@@ -223,11 +223,12 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
     from kpamctl.geometry.bodies import bodies_from_pieces
     from kpamctl.geometry.scene_bodies import scene_bodies
     from kpamctl.object_model import load_object
+    from kpamctl.plan.embed import spec_for
     from kpamctl.plan.trajectory import load_trajectory
     from kpamctl.robot.model import load_robot
 
     traj = load_trajectory(traj_path)
-    spec = _spec_for(traj, traj_path, spec_path)
+    spec = spec_for(traj, traj_path, spec_path)
     robot = load_robot(spec.robot)
     if list(robot.joint_names) != list(traj.joint_names):
         raise InputError(f"{traj_path}: joint names {traj.joint_names} do not match robot '{spec.robot.name}' {list(robot.joint_names)}")
@@ -255,30 +256,6 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
             report.grasp_angle = grasp_angle_on_mesh(world, traj, truth.mesh)
     return report, spec
 
-
-
-def _spec_for(traj: Trajectory, traj_path, spec_path) -> TaskSpec:
-    """The spec to check against: ``--spec``, else the trajectory's embedded copy, else the file
-    it names."""
-    from kpamctl.errors import InputError, SpecError
-    from kpamctl.spec.model import build_task
-    from kpamctl.spec.validate import load_task, validate_spec_text
-
-    if spec_path is not None:
-        return load_task(spec_path)
-    emb = traj.embedded
-    if emb.get("spec_yaml"):
-        file = Path(emb.get("spec_file") or traj.spec or "embedded.yaml")
-        result = validate_spec_text(emb["spec_yaml"], f"{traj_path} (embedded spec)", file.parent)
-        if not result.ok:
-            raise SpecError(result.diagnostics)
-        return build_task(result.document.data, file)
-    if not traj.spec:
-        raise InputError(f"{traj_path}: the trajectory names no spec; pass --spec SPEC")
-    path = Path(traj.spec)
-    if not path.is_absolute() and not path.exists():
-        path = Path(traj_path).parent / path
-    return load_task(path)
 
 
 def grasp_on_object(world: CollisionWorld, traj: Trajectory, bodies: tuple[Body, ...]) -> dict[str, float]:

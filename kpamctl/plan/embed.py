@@ -46,6 +46,31 @@ MAX_OBSERVED_POINTS = 3000
 """At most this many observed points travel in a trajectory file (for the viewer)."""
 
 
+def spec_for(traj, traj_path: str | Path = "trajectory", spec_path: str | Path | None = None) -> TaskSpec:
+    """The spec to judge or show a trajectory with: ``spec_path``, else the trajectory's embedded
+    copy, else the file it names (relative to ``traj_path`` when not found as given). SpecError /
+    InputError (exit 3) when there is none or it is invalid."""
+    from kpamctl.errors import InputError, SpecError
+    from kpamctl.spec.model import build_task
+    from kpamctl.spec.validate import load_task, validate_spec_text
+
+    if spec_path is not None:
+        return load_task(spec_path)
+    emb = traj.embedded or {}
+    if emb.get("spec_yaml"):
+        file = Path(emb.get("spec_file") or traj.spec or "embedded.yaml")
+        result = validate_spec_text(emb["spec_yaml"], f"{traj_path} (embedded spec)", file.parent)
+        if not result.ok:
+            raise SpecError(result.diagnostics)
+        return build_task(result.document.data, file)
+    if not traj.spec:
+        raise InputError(f"{traj_path}: the trajectory names no spec; pass --spec SPEC")
+    path = Path(traj.spec)
+    if not path.is_absolute() and not path.exists():
+        path = Path(traj_path).parent / path
+    return load_task(path)
+
+
 def add_observed_points(embedded: dict[str, Any], points: np.ndarray, max_points: int = MAX_OBSERVED_POINTS) -> None:
     """Put the frame's observed object points (N×3, world, m) into ``embedded.object`` as
     ``observed_points``: an evenly spread subset of at most ``max_points``, rounded to 0.1 mm."""

@@ -25,6 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: headless
 import mujoco  # noqa: E402  (the physics extra; kpamctl.sim is never imported by the planner)
 
 from kpamctl.errors import InputError  # noqa: E402
+from kpamctl.plan.embed import spec_for  # noqa: E402
 from kpamctl.plan.trajectory import Trajectory  # noqa: E402
 from kpamctl.robot.model import RobotModel, load_robot  # noqa: E402
 from kpamctl.sim.judge import PoseKnot, at_target, place_errors, target_of  # noqa: E402
@@ -109,7 +110,7 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
         check_video_target(Path(video))
     if frames is not None and Path(frames).exists() and not Path(frames).is_dir():
         raise InputError(f"{frames}: --frames needs a folder, and this is a file")
-    task = spec if spec is not None else spec_of(traj)
+    task = spec if spec is not None else spec_for(traj)
     robot = load_robot(task.robot)
     if list(robot.joint_names) != list(traj.joint_names):
         raise InputError(f"trajectory joints {traj.joint_names} do not match robot '{task.robot.name}' {list(robot.joint_names)}")
@@ -150,14 +151,6 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
     result.times_s = {k: round(v, 4) for k, v in times.items()}
     result.wall_time_s = time.perf_counter() - t_wall
     return result
-
-
-def spec_of(traj: Trajectory, traj_path: str | Path = "trajectory", spec_path: str | Path | None = None) -> TaskSpec:
-    """The task to simulate: ``spec_path``, else the spec embedded in the trajectory, else the file
-    it names (as ``kpamctl check`` chooses); ``traj_path`` names the trajectory in messages."""
-    from kpamctl.eval.dense_check import _spec_for
-
-    return _spec_for(traj, traj_path, spec_path)
 
 
 # ---------------------------------------------------------------------------------------------

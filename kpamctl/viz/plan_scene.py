@@ -17,7 +17,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from kpamctl.errors import InputError, SpecError
+from kpamctl.errors import InputError
+from kpamctl.plan.embed import spec_for
 from kpamctl.plan.trajectory import Trajectory
 from kpamctl.spec.model import TaskSpec
 from kpamctl.viz.meshes import TriMesh, decimated, merged, primitive_mesh, shape_mesh, transformed, voxel_surface
@@ -142,27 +143,6 @@ class PlanScene:
         return lo, hi
 
 
-def spec_of(traj: Trajectory, source: str | Path = "") -> TaskSpec:
-    """The spec a trajectory was planned with: its embedded copy, else the file it names
-    (relative to ``source``, the trajectory file, when not found as given)."""
-    from kpamctl.spec.model import build_task
-    from kpamctl.spec.validate import load_task, validate_spec_text
-
-    emb = traj.embedded or {}
-    if emb.get("spec_yaml"):
-        file = Path(emb.get("spec_file") or traj.spec or "embedded.yaml")
-        result = validate_spec_text(emb["spec_yaml"], f"{source or 'trajectory'} (embedded spec)", file.parent)
-        if not result.ok:
-            raise SpecError(result.diagnostics)
-        return build_task(result.document.data, file)
-    if not traj.spec:
-        raise InputError(f"{source or 'trajectory'}: the trajectory embeds no spec and names none")
-    path = Path(traj.spec)
-    if not path.is_absolute() and not path.exists() and source:
-        path = Path(source).parent / path
-    return load_task(path)
-
-
 def _object_poses(traj: Trajectory, robot, modes: list[str]) -> np.ndarray:
     """World pose of the object at each knot (T×4×4): identity (where perception saw it) before
     the grasp, carried while held, where it was placed after."""
@@ -281,7 +261,7 @@ def plan_scene(traj: Trajectory, source: str | Path = "") -> PlanScene:
 
     if not traj.knots:
         raise InputError(f"{source or 'trajectory'}: the trajectory has no knots")
-    task = spec_of(traj, source)
+    task = spec_for(traj, source or "trajectory")
     robot = load_robot(task.robot)
     if list(robot.joint_names) != list(traj.joint_names):
         raise InputError(f"{source or 'trajectory'}: joint names {traj.joint_names} do not match robot "
