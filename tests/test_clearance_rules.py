@@ -55,8 +55,9 @@ def test_rule_2_a_pair_named_by_a_clearance_term_gets_its_own_distance_around_th
     assert task.required_clearance("robot/iiwa_link_5/link_5", "container/wall_nx", True) == 0.01
 
 
-def _initial(task):
-    """The planner's problem and initial path for ``task`` (first grasp), linearised."""
+def initial_problem(task):
+    """The planner's problem for ``task`` on the test mug (first grasp) and its initial path's
+    vector, as ``plan`` builds them; also used by test_hints."""
     obj = mug_object()
     robot, world = P.world_for(task)
     bodies, envelope = P.planning_bodies(obj, task)
@@ -66,7 +67,14 @@ def _initial(task):
     problem = TrajectoryProblem(task, robot, world, make_layout(task.knots), grasp, bodies, obj.keypoints, hull, envelope=envelope,
                                 hand_object_min=min(HAND_OBJECT_MIN, max(room - 0.001, 0.0005)))
     placed = solve_place(task, robot, world, grasp.T_world_ee, bodies, obj.keypoints, hull, task.start_q, envelope=envelope)
-    x = problem.initial_vector(P.initial_path(problem, placed.q))
+    path = P.initial_path(problem, placed.q)
+    assert path is not None
+    return problem, problem.initial_vector(path)
+
+
+def _initial(task):
+    """The planner's problem and initial path for ``task`` (first grasp), linearised."""
+    problem, x = initial_problem(task)
     return problem, problem.linearize(x)
 
 

@@ -14,25 +14,16 @@ import numpy as np
 import pytest
 
 from kpamctl.object_model import save_object_json
-from kpamctl.plan import planner as P
 from kpamctl.plan.hints import Failure, summary, trajectory_failures
-from kpamctl.plan.layout import make_layout
-from kpamctl.plan.place import solve_place
-from kpamctl.plan.problem import HAND_OBJECT_MIN, Grasp, TrajectoryProblem
+from kpamctl.plan.problem import TrajectoryProblem
 from kpamctl.spec.validate import load_task
 from tests.conftest import REPO
+from tests.test_clearance_rules import initial_problem
 from tests.test_planner import mug_object
+from tests.test_preflight import _spec
 
 SPEC = REPO / "specs" / "mug_in_box.yaml"
 TOL = 1e-4
-
-
-def _spec(tmp_path, old: str, new: str):
-    text = SPEC.read_text()
-    assert old in text, old
-    path = tmp_path / "mine.yaml"
-    path.write_text(text.replace(old, new))
-    return path
 
 
 def _plan_fails(tmp_path, run_cli, spec):
@@ -74,20 +65,8 @@ def test_clearance_larger_than_the_container_allows(tmp_path, run_cli):
 
 def initial_failures(spec_path) -> tuple[TrajectoryProblem, list[Failure]]:
     """The planner's first grasp, place and initial path for ``spec_path``, linearised, as failures."""
-    task = load_task(spec_path)
-    obj = mug_object()
-    robot, world = P.world_for(task)
-    bodies, envelope = P.planning_bodies(obj, task)
-    hull = P.object_hull(obj)
-    cand, room = P.rank_by_finger_room(P.grasp_candidates(obj, robot, task, world), robot, world, bodies)[0]
-    grasp = Grasp(cand.T_world_ee, cand.width, cand.open_width)
-    problem = TrajectoryProblem(task, robot, world, make_layout(task.knots), grasp, bodies, obj.keypoints, hull, envelope=envelope,
-                                hand_object_min=min(HAND_OBJECT_MIN, max(room - 0.001, 0.0005)))
-    placed = solve_place(task, robot, world, grasp.T_world_ee, bodies, obj.keypoints, hull, task.start_q, envelope=envelope)
-    path = P.initial_path(problem, placed.q)
-    assert path is not None
-    lin = problem.linearize(problem.initial_vector(path))
-    return problem, trajectory_failures(problem, lin, TOL, obj)
+    problem, x = initial_problem(load_task(spec_path))
+    return problem, trajectory_failures(problem, problem.linearize(x), TOL, mug_object())
 
 
 def test_place_approach_from_the_side_goes_through_the_wall(tmp_path):
