@@ -11,7 +11,7 @@ import pytest
 
 from kpamctl.geometry.bodies import make_body
 from kpamctl.geometry.voxels import OccupancyGrid
-from kpamctl.grasp.antipodal import APPROACH_CONES_DEG, SQUEEZE_VOXELS, antipodal_grasps, sample_antipodal
+from kpamctl.grasp.antipodal import APPROACH_CONES_DEG, JITTER_DEG, SQUEEZE_VOXELS, antipodal_grasps, sample_antipodal
 from kpamctl.grasp.contact import FRICTION_CONE, closing_angle, pad_contacts
 from kpamctl.grasp.hand import Hand
 from kpamctl.grasp.surface import grid_surface
@@ -209,6 +209,43 @@ def test_ranking_prefers_the_middle_of_a_bar_and_is_sorted(hand):
     assert abs(best[0, 3] - 0.6) < 0.04  # near the centroid along the bar
     assert found[0].offset <= max(g.offset for g in found)
     assert found[0].offset < found[-1].offset
+
+
+def test_robust_angle_is_the_worst_over_jittered_poses(hand):
+    # flat faces: moving the pads along them changes nothing, turning the closing line about the
+    # approach by JITTER_DEG makes that angle with the face's normal
+    found = sample_antipodal(block_grid((0.04, 0.06, 0.08)), hand, n_samples=150, max_candidates=12)
+    square_on = [g for g in found if max(abs(g.candidate.T_world_ee[0, 0]), abs(g.candidate.T_world_ee[1, 0])) > 0.999]
+    assert square_on
+    for g in found:
+        assert g.robust_angle >= g.angle
+    turned = [math.degrees(g.robust_angle) for g in square_on]
+    assert min(turned) >= JITTER_DEG - 0.5
+    # most see only the turn (a pose moved up or down may put a pad's edge on the block's rim)
+    assert sum(abs(t - JITTER_DEG) < 0.5 for t in turned) >= len(turned) / 2
+    # a coarse staircase cylinder: the jittered poses meet its steps, the nominal one need not
+    coarse = sample_antipodal(cylinder_grid(0.04, 0.09, vs=0.0125, n=16), hand, n_samples=200, max_candidates=20)
+    assert coarse
+    assert max(g.robust_angle - g.angle for g in coarse) > math.radians(JITTER_DEG + 3)
+
+
+def test_grasps_over_the_safe_angle_rank_after_all_others(hand, monkeypatch):
+    import kpamctl.grasp.antipodal as antipodal
+
+    grid = cylinder_grid(0.04, 0.09, vs=0.0125, n=16)
+    found = sample_antipodal(grid, hand, n_samples=200, max_candidates=500)
+    robust = sorted(math.degrees(g.robust_angle) for g in found)
+    values = sorted(set(np.round(robust, 6)))
+    assert len(values) > 1
+    cut = (values[0] + values[1]) / 2  # the best few within it
+    assert 0 < sum(r <= cut for r in robust) < 20
+    monkeypatch.setattr(antipodal, "SAFE_ANGLE_DEG", cut)
+    tiered = sample_antipodal(grid, hand, n_samples=200, max_candidates=20)
+    safe = [math.degrees(g.robust_angle) <= cut for g in tiered]
+    assert any(safe) and not all(safe)
+    assert safe == sorted(safe, reverse=True)  # every safe grasp before every unsafe one
+    assert all(g.candidate.score >= -antipodal.UNSAFE_PENALTY for g, ok in zip(tiered, safe) if ok)
+    assert all(g.candidate.score < -antipodal.UNSAFE_PENALTY for g, ok in zip(tiered, safe) if not ok)
 
 
 def test_unreachable_grasps_are_dropped_and_reachable_ones_carry_their_margin(hand):

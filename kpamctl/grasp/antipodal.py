@@ -87,6 +87,20 @@ WEIGHTS = {"thin": 2.0, "angle": 1.0, "spread": 0.5, "room": 0.5, "offset": 0.5,
 """Ranking cost weights: thinness of the squeezed material (under THICK_VOXELS voxels), contact
 angle and normal spread (over the friction cone's half-angle), lack of room (over ROOM_GOOD),
 centroid offset (over the object's radius), joint-limit closeness."""
+JITTER = 0.006
+"""m: the grasp is also evaluated this far either way along the pads (tool y) and the approach
+(tool z), about perception's keypoint error (docs/perception.md) ..."""
+JITTER_DEG = 6.0
+"""... and turned this far either way about the approach."""
+SAFE_ANGLE_DEG = 25.0
+"""Degrees: grasps whose worst contact angle over those jittered poses (the *robust* angle) is
+within this rank before all others (:data:`UNSAFE_PENALTY`). A completed surface's normals are off
+the true ones by several degrees, and most where the surface bends: measured on 50 perceived shoes
+(docs/grasping.md), 1.1% of the grasps with a robust angle within 25° were outside the friction
+cone on the true mesh, against 3% of those with a nominal angle within it; the two worst grasps,
+nominally 18–20° and truly 47°, had robust angles over 40°."""
+UNSAFE_PENALTY = 10.0
+"""Ranking cost added to a grasp over SAFE_ANGLE_DEG: more than all other terms together."""
 THICK_VOXELS = 4.0
 """Squeezed material thinner than this many voxels ranks lower: a wall a few voxels thick puts a
 finger inside the object, where a voxel's error in the wall's position is a collision; across a
@@ -101,6 +115,8 @@ class AntipodalGrasp:
     candidate: GraspCandidate
     angle: float
     """rad: the larger angle between the closing line and a contact patch's outward normal."""
+    robust_angle: float
+    """rad: the largest such angle over the grasp's jittered poses (:data:`JITTER`)."""
     room: float
     """m: the open, swept hand's distance to the object's voxels."""
     offset: float
@@ -112,9 +128,10 @@ class AntipodalGrasp:
 class _Frame:
     """A grasp under evaluation."""
 
-    def __init__(self, T: np.ndarray, width: float, opening: float, angle: float, room: float, offset: float, cost: float):
+    def __init__(self, T: np.ndarray, width: float, opening: float, angle: float, robust: float, room: float,
+                 offset: float, cost: float):
         self.T, self.width, self.opening = T, width, opening
-        self.angle, self.room, self.offset, self.cost = angle, room, offset, cost
+        self.angle, self.robust, self.room, self.offset, self.cost = angle, robust, room, offset, cost
 
 
 def antipodal_grasps(grid: OccupancyGrid, hand: Hand, **kwargs) -> list[GraspCandidate]:
@@ -203,7 +220,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
                     continue
                 cost += WEIGHTS["reach"] * (1.0 - 2.0 * reach)
             cand = GraspCandidate(T, frame.width, frame.opening, -cost)
-            out.append(AntipodalGrasp(cand, frame.angle, frame.room, frame.offset, reach))
+            out.append(AntipodalGrasp(cand, frame.angle, frame.robust, frame.room, frame.offset, reach))
         if len(out) >= 2 * max_candidates or (q_ref is not None and ik_tried >= max_ik):
             break
     out.sort(key=lambda g: -g.candidate.score)
@@ -290,15 +307,35 @@ class _Context:
         if contacts.angle > self.cone:
             return "outside the friction cone"
         angle = contacts.angle
+        robust = self._robust_angle(T, opening, angle)
         rel = self.centroid - c
         offset = float(np.linalg.norm(rel - (rel @ R[:, 0]) * R[:, 0]))
         cost = (WEIGHTS["thin"] * max(0.0, 1.0 - width / (THICK_VOXELS * vs))
                 + WEIGHTS["angle"] * angle / self.cone
                 + WEIGHTS["spread"] * min(contacts.spread / self.cone, 1.0)
                 + WEIGHTS["room"] * (1.0 - min(room, ROOM_GOOD) / ROOM_GOOD)
-                + WEIGHTS["offset"] * min(offset / self.radius, 1.0))
+                + WEIGHTS["offset"] * min(offset / self.radius, 1.0)
+                + (UNSAFE_PENALTY if robust > math.radians(SAFE_ANGLE_DEG) else 0.0))
         closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)
-        return _Frame(T, closed, opening, angle, room, offset, cost)
+        return _Frame(T, closed, opening, angle, robust, room, offset, cost)
+
+    def _robust_angle(self, T: np.ndarray, opening: float, angle: float) -> float:
+        """rad: the worst contact angle over the pose ``T`` (contact angle ``angle``) and its
+        jittered neighbours (:data:`JITTER`, :data:`JITTER_DEG`); a neighbour whose pad meets no
+        surface counts as a right angle."""
+        worst = angle
+        R, c = T[:3, :3], T[:3, 3]
+        for k, d in ((1, JITTER), (1, -JITTER), (2, JITTER), (2, -JITTER), (None, JITTER_DEG), (None, -JITTER_DEG)):
+            T2 = T.copy()
+            if k is None:
+                a = math.radians(d)
+                turn = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
+                T2[:3, :3] = R @ turn  # about the tool z (the approach)
+            else:
+                T2[:3, 3] = c + d * R[:, k]
+            contacts = pad_contacts(self.surface, T2, self.pad, opening, PATCH_VOXELS * self.vs)
+            worst = max(worst, math.pi / 2 if contacts is None else contacts.angle)
+        return worst
 
     def _room(self, c: np.ndarray, R: np.ndarray, h: np.ndarray, opening: float) -> float | None:
         """Distance (m, at most ROOM_GOOD) from the hand pieces at the tool pose (``c``, ``R``),

@@ -3,8 +3,9 @@
 With a ``mask`` and ``instance`` in the frame, the object is ``mask == instance``. Without them the
 fallback works on the depth alone, inside the spec's workspace box (world, m):
 
-1. the table: open3d RANSAC (``segment_plane``) on the points in the workspace box grown by
-   :data:`WORKSPACE_PAD`, keeping the first plane whose normal is within 10° of vertical;
+1. the table: RANSAC (numpy, :func:`kpamctl.perception.plane.horizontal_plane`) on the points in
+   the workspace box grown by :data:`WORKSPACE_PAD`, keeping the first plane whose normal is within
+   10° of vertical;
 2. the objects: points more than :data:`ABOVE_TABLE` above it (and below the box's top + pad),
    clustered by open3d DBSCAN (ε = :data:`CLUSTER_EPS`);
 3. the object: the cluster of ≥ :data:`MIN_OBJECT_POINTS` points whose centroid lies inside the
@@ -13,7 +14,8 @@ fallback works on the depth alone, inside the spec's workspace box (world, m):
 
 The table height (``support_z``) defines frame O's origin height. With a mask it is found the same
 way (RANSAC) on the non-object pixels around the object; without a horizontal plane there it falls
-back to the workspace's floor, else to the object's lowest observed point.
+back to the workspace's floor, else to the object's lowest observed point. The mask path does not
+import open3d (≈ 1 s); only the fallback's clustering does.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 
 from kpamctl.errors import FrameError
 from kpamctl.perception.frame import Frame
+from kpamctl.perception.plane import horizontal_plane
 
 MIN_OBJECT_POINTS = 20  # object pixels with a depth return (frame O needs 20: synth MIN_POINTS)
 PLANE_DISTANCE = 0.004  # m, RANSAC inlier distance
@@ -94,26 +97,9 @@ def _support_near(frame: Frame, obj: np.ndarray, obj_pts: np.ndarray) -> float |
 
 
 def _horizontal_plane(points: np.ndarray, tries: int = 3) -> float | None:
-    """Height (m) of the largest near-horizontal plane among ``points`` (RANSAC), or None."""
-    import open3d as o3d
-
-    o3d.utility.random.seed(0)
-    pts = points
-    for _ in range(tries):
-        if len(pts) < 100:
-            return None
-        cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-        if len(pts) > RANSAC_POINTS:
-            cloud = cloud.random_down_sample(RANSAC_POINTS / len(pts))
-        (a, b, c, d), inliers = cloud.segment_plane(PLANE_DISTANCE, 3, RANSAC_ITERATIONS)
-        n = np.array([a, b, c]) / np.linalg.norm([a, b, c])
-        sample = np.asarray(cloud.points)
-        if abs(n[2]) >= MAX_TILT_COS:
-            return float(np.median(sample[inliers, 2]))
-        keep = np.ones(len(sample), dtype=bool)
-        keep[inliers] = False
-        pts = sample[keep]
-    return None
+    """Height (m) of the largest near-horizontal plane among ``points`` (numpy RANSAC), or None."""
+    return horizontal_plane(points, distance=PLANE_DISTANCE, max_tilt_cos=MAX_TILT_COS, sample=RANSAC_POINTS,
+                            iterations=RANSAC_ITERATIONS, tries=tries, seed=0)
 
 
 def _from_depth(frame: Frame, lo: np.ndarray, hi: np.ndarray) -> Segmentation:

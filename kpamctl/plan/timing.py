@@ -20,6 +20,10 @@ Units: radians, seconds.
 
 from __future__ import annotations
 
+import importlib
+import importlib.machinery
+import sys
+import types
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -174,6 +178,42 @@ def time_path(path: np.ndarray, velocity_limits: np.ndarray, dwell: dict[int, fl
     return TimedPath(np.maximum.accumulate(times), stretches, v, a, slowdowns, fallback)
 
 
+class _Deferred(types.ModuleType):
+    """Stands in for the module ``name`` until one of its attributes is first read, then imports
+    the real one and forwards to it."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.__spec__ = importlib.machinery.ModuleSpec(name, None)  # not initialising: import returns it as is
+
+    def __getattr__(self, attr: str) -> Any:
+        real = self.__dict__.get("_real")
+        if real is None:
+            if sys.modules.get(self.__name__) is self:
+                del sys.modules[self.__name__]
+            real = importlib.import_module(self.__name__)
+            self.__dict__["_real"] = real
+        return getattr(real, attr)
+
+
+def _toppra():
+    """The toppra package and its ``algorithm`` and ``constraint`` modules. toppra imports
+    ``matplotlib.pyplot`` at load time for plotting helpers that timing never calls: about 0.8 s of
+    a cold ``kpamctl plan``. While toppra loads, a :class:`_Deferred` stands in for pyplot (toppra's
+    helpers would import it on first use); afterwards ``import matplotlib.pyplot`` is the real one."""
+    stub = None
+    if "toppra.algorithm" not in sys.modules and "matplotlib.pyplot" not in sys.modules:
+        stub = sys.modules["matplotlib.pyplot"] = _Deferred("matplotlib.pyplot")
+    try:
+        import toppra
+        import toppra.algorithm
+        import toppra.constraint
+    finally:
+        if stub is not None and sys.modules.get("matplotlib.pyplot") is stub:
+            del sys.modules["matplotlib.pyplot"]
+    return toppra, toppra.algorithm, toppra.constraint
+
+
 def _share(path: np.ndarray, lo: int, hi: int) -> float:
     """Fraction of the path's joint distance between knots lo and hi."""
     steps = np.linalg.norm(np.diff(path, axis=0), axis=1)
@@ -184,9 +224,7 @@ def _share(path: np.ndarray, lo: int, hi: int) -> float:
 def _stretch(piece: np.ndarray, v: np.ndarray, a: np.ndarray, t0: float, grid_points: int) -> tuple[Stretch, np.ndarray, bool]:
     """One rest-to-rest stretch through the knots of ``piece``; also each knot's path parameter
     and whether the velocity-bound fallback was needed."""
-    import toppra as ta
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    ta, algo, constraint = _toppra()
 
     steps = np.linalg.norm(np.diff(piece, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(steps)])
