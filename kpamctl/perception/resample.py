@@ -22,17 +22,11 @@ SUPERSAMPLE = 2
 
 
 def world_grid(prob: np.ndarray, origin_obs: np.ndarray, voxel_size: float, T_world_obs: np.ndarray,
-               threshold: float, refine: int = 1) -> tuple[OccupancyGrid, np.ndarray]:
-    """The world-axis :class:`OccupancyGrid` of ``prob`` (N×N×N, frame O, origin ``origin_obs``,
-    voxels of ``voxel_size`` m) and its averaged probabilities (same shape as the grid). ``refine``:
-    the world voxels are ``voxel_size / refine`` (each O layer split into ``refine`` world layers),
-    a finer cut of the same trilinear interpolant. An all-empty ``prob`` gives a 1-voxel empty grid
-    at the O-grid's corner."""
-    if int(refine) != refine or refine < 1:
-        raise ValueError(f"refine must be a positive integer, got {refine!r}")
-    refine = int(refine)
-    H = float(voxel_size)  # O voxels
-    h = H / refine  # world voxels
+               threshold: float) -> tuple[OccupancyGrid, np.ndarray]:
+    """The world-axis :class:`OccupancyGrid` of ``prob`` (N×N×N, frame O, origin ``origin_obs``)
+    and its averaged probabilities (same shape as the grid). An all-empty ``prob`` gives a 1-voxel
+    empty grid at the O-grid's corner."""
+    h = float(voxel_size)
     R, t = T_world_obs[:3, :3], T_world_obs[:3, 3]
     occ = np.argwhere(prob > threshold)
     if len(occ) == 0:
@@ -41,27 +35,26 @@ def world_grid(prob: np.ndarray, origin_obs: np.ndarray, voxel_size: float, T_wo
     n = np.array(prob.shape)
     lo_i, hi_i = np.maximum(occ.min(0) - 2, 0), np.minimum(occ.max(0) + 3, n)
     corners = np.array([[x, y, z] for x in (lo_i[0], hi_i[0]) for y in (lo_i[1], hi_i[1]) for z in (lo_i[2], hi_i[2])], float)
-    world = (origin_obs + corners * H) @ R.T + t
-    z0 = t[2] + origin_obs[2]  # world z of O's layer boundaries: z0 + k·H (world layers z0 + k·h)
+    world = (origin_obs + corners * h) @ R.T + t
+    z0 = t[2] + origin_obs[2]  # world z of O's layer boundaries: z0 + k·h
     lo = np.floor((world.min(0) - [0, 0, z0]) / h)
     hi = np.ceil((world.max(0) - [0, 0, z0]) / h)
-    lo[2], hi[2] = lo_i[2] * refine, hi_i[2] * refine
+    lo[2], hi[2] = lo_i[2], hi_i[2]
     shape = (hi - lo).astype(int)
     origin_w = np.array([lo[0] * h, lo[1] * h, z0 + lo[2] * h])
     # only world voxels near an O voxel above the threshold can end above it: sample those
-    hot = (occ + 0.5) * H + origin_obs
+    hot = (occ + 0.5) * h + origin_obs
     hot_w = np.floor(((hot @ R.T + t) - origin_w) / h).astype(np.int64)
     cand = np.zeros(shape, dtype=bool)
     ok = ((hot_w >= 0) & (hot_w < shape)).all(axis=1)
     cand[tuple(hot_w[ok].T)] = True
-    reach = 4 * refine + 1  # two O voxels either side
-    cand = ndimage.binary_dilation(cand, np.ones((reach, reach, reach), bool))
+    cand = ndimage.binary_dilation(cand, np.ones((5, 5, 5), bool))
     cells = np.argwhere(cand)
     s = SUPERSAMPLE
     sub = (np.arange(s) + 0.5) / s
     offs = np.stack(np.meshgrid(sub, sub, sub, indexing="ij"), axis=-1).reshape(-1, 3)
     pts_w = origin_w + ((cells[:, None, :] + offs[None]) * h).reshape(-1, 3)
-    idx = ((pts_w - t) @ R - origin_obs) / H - 0.5  # continuous O-grid index (voxel centres at integers)
+    idx = ((pts_w - t) @ R - origin_obs) / h - 0.5  # continuous O-grid index (voxel centres at integers)
     samples = ndimage.map_coordinates(prob.astype(np.float32), idx.T, order=1, mode="constant", cval=0.0)
     p = np.zeros(shape, dtype=np.float32)
     p[tuple(cells.T)] = samples.reshape(len(cells), -1).mean(axis=1)
