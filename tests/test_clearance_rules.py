@@ -164,3 +164,78 @@ def test_rule_6_self_collision_pairs_keep_the_global_clearance(tmp_path):
     kin.update(task.start_q)
     own = [r for r in world.query(kin, ObjectState(()), margin=0.1) if r.a.startswith("robot/") and r.b.startswith("robot/")]
     assert own and min(r.distance for r in own) == pytest.approx(0.0737, abs=1e-3)
+
+
+MOTION_PAIRS = "clearance:\n  min_distance: 0.01\n  pairs:\n    - {between: [robot, table], min_distance: 0.005}\n"
+
+
+def _with_motion_pair(tmp_path, extra_term: str = ""):
+    text = SPEC.read_text()
+    assert "clearance: {min_distance: 0.01}\n" in text
+    text = text.replace("clearance: {min_distance: 0.01}\n", MOTION_PAIRS)
+    if extra_term:
+        text = text.replace("  costs:", extra_term + "\n  costs:", 1)
+    path = tmp_path / "pairs.yaml"
+    path.write_text(text)
+    return load_task(path)
+
+
+def test_rule_2b_clearance_pairs_hold_along_the_whole_motion_and_a_place_term_wins_near_the_place(tmp_path):
+    task = _with_motion_pair(tmp_path)
+    for near in (False, True):
+        assert task.required_clearance("robot/wsg_finger_left/finger_left", "table/box", near) == 0.005
+        assert task.required_clearance("table/box", "robot/iiwa_link_7/link_7", near) == 0.005
+        assert task.required_clearance("object/box3", "table/box", near) == 0.01  # other pairs: the global one
+    assert planning_clearance(task, "robot/wsg_finger_left/finger_left", "table/box", False) == pytest.approx(0.005 + CLEARANCE_BUFFER)
+    both = _with_motion_pair(tmp_path, "    - {type: clearance, between: [robot, table], min_distance: 0.02}")
+    assert both.required_clearance("robot/x", "table/box", True) == 0.02
+    assert both.required_clearance("robot/x", "table/box", False) == 0.005
+
+
+def test_rule_2b_the_checker_and_the_grasp_sampler_apply_clearance_pairs(tmp_path, monkeypatch):
+    """The hand 6.8 mm over the table (test_rule_5's pose) breaks the global 10 mm everywhere, and
+    holds everywhere under a 5 mm robot–table pair; the grasp sampler is asked the same figure."""
+    q_low = [0.0, 0.9, 0.0, -1.6, 0.0, 0.6, 0.0]
+    task = _with_motion_pair(tmp_path)
+    robot, world = P.world_for(task)
+    bodies = tuple(bodies_from_pieces(mug_object().pieces, "object"))
+    far = _still(q_low, ["approach", "approach", "preplace"])
+    table = lambda rep: [p for p in rep.pairs if p.b == "table/box" and p.a.startswith("robot/")]  # noqa: E731
+    rows = table(dense_check(world, far, task.min_clearance, bodies, task=task))
+    assert rows and all(p.ok for p in rows) and all(p.required == 0.005 for p in rows)
+    asked = {}
+
+    def spy(*args, **kwargs):
+        asked["clearance"] = kwargs["clearance"]
+        return []
+
+    import dataclasses
+
+    import kpamctl.grasp.antipodal as antipodal
+
+    monkeypatch.setattr(antipodal, "antipodal_grasps", spy)
+    P.grasp_candidates(dataclasses.replace(mug_object(), category="shoe"), robot, task, world)  # not rim-grasped
+    table_body = next(b for b in world.static if b.owner == "table")
+    container = next(b for b in world.static if b.owner == "container")
+    assert asked["clearance"](table_body) == pytest.approx(0.005 + CLEARANCE_BUFFER)
+    assert asked["clearance"](container) == pytest.approx(0.01 + CLEARANCE_BUFFER)
+
+
+@pytest.mark.parametrize("pairs, message", [
+    ("[{between: [robot, tabel], min_distance: 0.005}]", "'tabel' is not a scene object"),
+    ("[{between: [robot, robot], min_distance: 0.005}]", "two different things"),
+    ("[{between: [table, container], min_distance: 0.005}]", "scene objects do not move"),
+    ("[{between: [robot, table], min_distance: 0.005}, {between: [table, robot], min_distance: 0.004}]", "already given a clearance"),
+    ("[{between: [robot], min_distance: 0.005}]", "exactly 2 items"),
+    ("[{between: [robot, table]}]", "min_distance"),
+])
+def test_clearance_pairs_are_validated_with_their_location(tmp_path, pairs, message):
+    from kpamctl.spec.validate import validate_spec_file
+
+    bad = tmp_path / "bad_pairs.yaml"
+    bad.write_text(SPEC.read_text().replace("clearance: {min_distance: 0.01}\n", f"clearance:\n  min_distance: 0.01\n  pairs: {pairs}\n"))
+    result = validate_spec_file(bad)
+    assert not result.ok
+    hits = [d for d in result.diagnostics if message in d.message]
+    assert hits, [d.message for d in result.diagnostics]
+    assert all(d.line > 1 and d.path.startswith("$.clearance") for d in hits)

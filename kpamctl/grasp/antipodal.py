@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence, Union
 
 import coal
 import numpy as np
@@ -106,6 +106,8 @@ THICK_VOXELS = 4.0
 finger inside the object, where a voxel's error in the wall's position is a collision; across a
 body both fingers stay outside."""
 _HAND_OBJECT = "hand meets the object"
+Clearance = Union[float, Callable[[Body], float]]
+"""m the hand keeps from the scene: one figure, or one per scene body."""
 
 
 @dataclass(frozen=True)
@@ -140,15 +142,15 @@ def antipodal_grasps(grid: OccupancyGrid, hand: Hand, **kwargs) -> list[GraspCan
 
 
 def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None = None, approach: str = "top_down",
-                     pregrasp_offset: float = 0.10, scene: Sequence[Body] = (), clearance: float = 0.0,
+                     pregrasp_offset: float = 0.10, scene: Sequence[Body] = (), clearance: Clearance = 0.0,
                      q_ref: np.ndarray | None = None, n_samples: int = 300, seed: int = 0,
                      max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None) -> list[AntipodalGrasp]:
     """Antipodal grasps on the occupancy ``grid`` (world, z up) for ``hand``, best first.
 
     ``surface``: the object's surface samples (default: the grid's exposed faces). ``approach``:
     ``top_down``, ``side`` or ``any``. ``pregrasp_offset`` (m): the straight approach the hand sweeps.
-    ``scene``: static world bodies the hand must keep ``clearance`` (m) from at the grasp and along
-    the approach. ``q_ref`` (rad): with it, each of the best ``max_ik`` grasps is solved by IK from
+    ``scene``: static world bodies the hand must keep ``clearance`` (m, or a function of the body
+    giving it) from at the grasp and along the approach. ``q_ref`` (rad): with it, each of the best ``max_ik`` grasps is solved by IK from
     there and the unreachable ones are dropped. ``reasons``: a dict to count rejections in (by
     reason). Deterministic for a given ``seed``."""
     if approach not in APPROACH_CONES_DEG:
@@ -227,7 +229,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     return out[:max_candidates]
 
 
-def _lift_clear(ctx: "_Context", frame: "_Frame", scene: Sequence[Body], clearance: float) -> "_Frame | None":
+def _lift_clear(ctx: "_Context", frame: "_Frame", scene: Sequence[Body], clearance: Clearance) -> "_Frame | None":
     """``frame``, or the same closing line moved back along the approach by up to LIFT_MAX (the
     pads are longer than most contacts need), re-evaluated, whose hand keeps ``clearance`` from the
     scene; None when no such move works."""
@@ -465,8 +467,8 @@ class _Suppressor:
         self.zs = np.vstack([self.zs, f.T[:3, 2]])
 
 
-def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body], clearance: float, offset: float) -> bool:
-    """Every hand piece at least ``clearance`` (m) from every scene body at the grasp, halfway
+def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body], clearance: Clearance, offset: float) -> bool:
+    """Every hand piece at least ``clearance`` (m; or ``clearance(body)``) from every scene body at the grasp, halfway
     along the approach and at the pregrasp pose."""
     request = coal.DistanceRequest()
     result = coal.DistanceResult()
@@ -482,11 +484,12 @@ def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body
             for body in scene:
                 blo, bhi = _body_aabb(body)
                 gap = np.maximum(np.maximum(blo - phi, plo - bhi), 0.0)
-                if np.linalg.norm(gap) >= clearance:
+                need = clearance(body) if callable(clearance) else clearance
+                if np.linalg.norm(gap) >= need:
                     continue
                 result.clear()
                 d = coal.distance(piece.shape, _tf(Tw), body.shape, _tf(body.T_parent_body), request, result)
-                if d < clearance:
+                if d < need:
                     return False
     return True
 

@@ -27,7 +27,7 @@ from kpamctl.optim.sqp import SQPResult, solve_sqp
 from kpamctl.plan.embed import embed
 from kpamctl.plan.layout import make_layout
 from kpamctl.plan.place import solve_place
-from kpamctl.plan.problem import CLEARANCE_BUFFER, HAND_OBJECT_MIN, Grasp, TrajectoryProblem
+from kpamctl.plan.problem import CLEARANCE_BUFFER, HAND_OBJECT_MIN, Grasp, TrajectoryProblem, planning_clearance
 from kpamctl.plan.rrt import resample, rrt_connect
 from kpamctl.plan.hints import place_failures, trajectory_failures
 from kpamctl.plan.preflight import run_preflight
@@ -202,7 +202,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
         solid, Hand(robot), surface=grid_surface(solid), approach=approach,
         pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,
         scene=world.static if world is not None else (),
-        clearance=(task.min_clearance + CLEARANCE_BUFFER) if task is not None else 0.0,
+        clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
         q_ref=np.asarray(task.start_q) if task is not None else None)
 
 

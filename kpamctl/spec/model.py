@@ -84,6 +84,10 @@ class TaskSpec:
     profile_name: str
     profile: dict[str, Any] = field(repr=False)
     description: str = ""
+    motion_pair_clearances: dict[frozenset, float] = field(default_factory=dict)
+    """Per-pair clearances (m) from ``clearance.pairs``: ``{owners: δ}``, owners being 'object',
+    'robot' or scene object names; they replace the global clearance for those pairs along the
+    whole motion (a place clearance term for the same pair wins around the place)."""
 
     @property
     def pair_clearances(self) -> dict[frozenset, float]:
@@ -97,19 +101,19 @@ class TaskSpec:
         return out
 
     def required_clearance(self, a: str, b: str, near_place: bool) -> float:
-        """The clearance (m) a pair of bodies (labels 'owner/…') needs: the global one, or near the
-        place a clearance constraint's own for that pair."""
-        if near_place:
-            owners = frozenset((a.split("/", 1)[0], b.split("/", 1)[0]))
-            if owners in self.pair_clearances:
-                return self.pair_clearances[owners]
-        return self.min_clearance
+        """The clearance (m) a pair of bodies (labels 'owner/…') needs: near the place a clearance
+        constraint's own for that pair, else the pair's ``clearance.pairs`` entry, else the global one."""
+        owners = frozenset((a.split("/", 1)[0], b.split("/", 1)[0]))
+        if near_place and owners in self.pair_clearances:
+            return self.pair_clearances[owners]
+        return self.motion_pair_clearances.get(owners, self.min_clearance)
 
     @property
     def query_margin(self) -> float:
         """Distance (m) within which pairs are linearised: the largest clearance asked for (global
         or by a clearance term) plus the profile's ``collision.query_margin``."""
-        asked = [self.min_clearance] + [float(t.params["min_distance"]) for t in (*self.constraints, *self.costs) if t.type == "clearance"]
+        asked = ([self.min_clearance] + list(self.motion_pair_clearances.values())
+                 + [float(t.params["min_distance"]) for t in (*self.constraints, *self.costs) if t.type == "clearance"])
         return max(asked) + float(self.profile["collision"]["query_margin"])
 
     def resolve_point(self, target: str | list[float], offset: list[float] | None = None) -> np.ndarray:
@@ -180,4 +184,5 @@ def build_task(data: dict[str, Any], file: Path) -> TaskSpec:
         profile_name=profile_name,
         profile=load_profile(profile_path),
         description=data.get("description", ""),
+        motion_pair_clearances={frozenset(p["between"]): float(p["min_distance"]) for p in data.get("clearance", {}).get("pairs", [])},
     )

@@ -21,6 +21,7 @@ from kpamctl.scene import RESERVED_NAMES, SCENE_KINDS, SceneKind
 from kpamctl.spec.profiles import bundled_profiles, load_profile, resolve_profile
 from kpamctl.spec.yamldoc import PathKey, YamlDocument
 from kpamctl.terms import TERM_TYPES, SpecContext
+from kpamctl.terms.base import scene_or_reserved_problem
 
 class _Issue(NamedTuple):
     """A semantic problem at ``path``; ``at_key`` locates it on the mapping key, not the value."""
@@ -192,6 +193,37 @@ def _check_terms(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
                 yield _Issue(("place", role, i) + problem.where, problem.message)
 
 
+def _check_clearance_pairs(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
+    """``clearance.pairs``: known names, two different things of which one moves, each pair once."""
+    pairs = _get(data, "clearance", "pairs")
+    if not isinstance(pairs, list):
+        return
+    seen: dict[frozenset, int] = {}
+    for i, entry in enumerate(pairs):
+        pair = entry.get("between") if isinstance(entry, dict) else None
+        if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(n, str) for n in pair):
+            continue  # the schema pass reported it
+        where = ("clearance", "pairs", i, "between")
+        bad = False
+        for j, name in enumerate(pair):
+            msg = scene_or_reserved_problem(name, ctx)
+            if msg:
+                bad = True
+                yield _Issue(where + (j,), msg)
+        if bad:
+            continue
+        if pair[0] == pair[1]:
+            yield _Issue(where, f"a clearance needs two different things, got '{pair[0]}' twice"
+                         + (" (the robot's own links keep clearance.min_distance)" if pair[0] == "robot" else ""))
+        elif "object" not in pair and "robot" not in pair:
+            yield _Issue(where, "scene objects do not move; a clearance between two of them is constant (name 'object' or 'robot')")
+        else:
+            key = frozenset(pair)
+            if key in seen:
+                yield _Issue(where, f"the pair {pair[0]}–{pair[1]} is already given a clearance at clearance.pairs[{seen[key]}]")
+            seen.setdefault(key, i)
+
+
 def _check_vectors(data: dict) -> Iterator[_Issue]:
     direction = _get(data, "place", "approach", "direction")
     if _is_vec(direction, 3) and float(np.linalg.norm(direction)) < 1e-9:
@@ -230,7 +262,8 @@ def semantic_diagnostics(doc: YamlDocument, spec_dir: Path) -> list[Diagnostic]:
         return []
     issues: list[_Issue] = []
     for check in (_check_category(data), _check_robot(data, spec_dir), _check_scene(data, spec_dir),
-                  _check_terms(data, scene_context(data)), _check_vectors(data)):
+                  _check_terms(data, scene_context(data)), _check_clearance_pairs(data, scene_context(data)),
+                  _check_vectors(data)):
         issues.extend(check)
     out = [doc.diagnostic(i.path, i.message, key=i.at_key) for i in issues]
     out.extend(_check_profile(data, spec_dir, doc))
