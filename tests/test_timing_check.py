@@ -85,3 +85,24 @@ def test_a_plan_reports_its_worst_ratio_per_joint():
     timing = result.trajectory.report["timing"]
     assert timing["ok"] and timing["worst_ratio"] <= 1.0
     assert len(timing["velocity_ratio"]) == len(ROBOT.joint_names)
+
+
+def test_toppra_loads_without_pyplot_and_its_plt_still_works():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from kpamctl.plan.timing import _toppra\n"
+        "_toppra()\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
+        "import toppra.algorithm.algorithm as alg\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "assert alg.plt.figure is plt.figure\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
