@@ -385,3 +385,20 @@ def mesh_surface_cached(mesh):
     if key not in _MESH_SURFACES:
         _MESH_SURFACES[key] = mesh_surface(*mesh, 20000, seed=0)
     return _MESH_SURFACES[key]
+
+
+def test_rim_grasps_close_inside_the_wall_by_the_squeeze():
+    from kpamctl.grasp.topdown import FINGER_CLEARANCE, SQUEEZE_VOXELS, topdown_grasps
+
+    # a cup: a cylinder 8 cm across with a wall 4 voxels (2 cm) thick, open at the top
+    outer = cylinder_grid(0.04, 0.09)
+    inner = cylinder_grid(0.02, 0.09)
+    occ = outer.occupancy & ~inner.occupancy
+    occ[:, :, :2] = outer.occupancy[:, :, :2]  # a floor
+    cup = OccupancyGrid(occ, outer.origin, VS)
+    found = topdown_grasps(cup, max_opening=0.11)
+    assert found
+    for g in found:
+        wall = g.open_width - 0.01 - 2 * FINGER_CLEARANCE  # the wall's voxel extent the fingers open around
+        assert g.width == pytest.approx(wall - 2 * SQUEEZE_VOXELS * VS, abs=1e-9)
+        assert 0.02 - 2 * VS <= wall <= 0.02 + 2 * VS

@@ -54,7 +54,7 @@ from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.grasp.contact import FRICTION_CONE, pad_contacts
 from kpamctl.grasp.hand import Hand
 from kpamctl.grasp.surface import Surface, grid_surface
-from kpamctl.grasp.topdown import FINGER_CLEARANCE, GraspCandidate
+from kpamctl.grasp.topdown import FINGER_CLEARANCE, SQUEEZE_VOXELS, GraspCandidate
 
 APPROACH_CONES_DEG = {"top_down": 25.0, "side": 20.0, "any": 180.0}
 """Degrees: ``top_down`` approaches within this of straight down, ``side`` within this of horizontal."""
@@ -69,11 +69,6 @@ MARGIN_VOXELS = 0.5
 surface may be off the true one by half a voxel (more from perception)."""
 ROOM_GOOD = 0.010
 """m: room beyond this earns nothing more in the ranking."""
-SQUEEZE_VOXELS = 1.0
-"""Voxels per side that the closed fingers are commanded inside the squeezed extent: a pad
-commanded inside the surface stops on it, one commanded outside never touches it, and a voxel
-model's surface is up to about a voxel off the true one (half from voxelising, more from
-perception)."""
 PATCH_VOXELS = 0.75
 """Surface samples within this many voxels of the extreme material form a contact patch."""
 NMS_DISTANCE = 0.01

@@ -4,8 +4,9 @@ Horizontal slab: from ``depth`` below the object's top to its top. Around the ob
 axis (the centroid of the occupied columns), candidate closing directions are sampled at every
 ``yaw_step``; along each, the outermost material run in the slab is the wall to grip. A candidate
 is kept when the run is thinner than the gripper's stroke allows and both fingers' columns
-(from the slab bottom to above the top) are free of material. The tool frame: z down
-(approach), x along the closing direction (the WSG 50's fingers move along ee x).
+(from the slab bottom to above the top) are free of material. The closed width handed to the
+planner is the wall's voxel extent less :data:`SQUEEZE_VOXELS` voxels per side. The tool frame: z
+down (approach), x along the closing direction (the WSG 50's fingers move along ee x).
 """
 
 from __future__ import annotations
@@ -22,6 +23,11 @@ FINGER_CLEARANCE = 0.010  # m between the wall and each open finger, on the clos
 FINGER_TIP_BELOW_EE = 0.015  # m: the WSG 50 fingertips reach this far past the tool frame
 PIECE_INFLATION_VOXELS = 0.5  # planning margin in voxels around the finger columns (the object pieces are exact)
 FINGER_PAD = 0.004  # m of free space wanted around each finger's column, besides the voxel's own half-diagonal
+SQUEEZE_VOXELS = 1.0
+"""Voxels per side that the closed fingers are commanded inside the gripped material's voxel
+extent (rim and antipodal grasps alike): a pad commanded inside the surface stops on it, one
+commanded outside never touches it, and a voxel model's surface is up to about a voxel off the
+true one (half from voxelising, more from perception)."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +99,8 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         score = -abs(width - 0.01)
         if avoid is not None:
             score += 0.5 * float(np.linalg.norm(centre[:2] - avoid[:2]))
-        out.append(GraspCandidate(T, float(width), float(min(max_opening, open_width + 0.01)), score))
+        closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)
+        out.append(GraspCandidate(T, float(closed), float(min(max_opening, open_width + 0.01)), score))
     return sorted(out, key=lambda g: -g.score)
 
 
