@@ -90,10 +90,10 @@ JITTER_DEG = 6.0
 SAFE_ANGLE_DEG = 25.0
 """Degrees: grasps whose worst contact angle over those jittered poses (the *robust* angle) is
 within this rank before all others (:data:`UNSAFE_PENALTY`). A completed surface's normals are off
-the true ones by several degrees, and most where the surface bends: measured on 50 perceived shoes
-(docs/grasping.md), 1.1% of the grasps with a robust angle within 25° were outside the friction
-cone on the true mesh, against 3% of those with a nominal angle within it; the two worst grasps,
-nominally 18–20° and truly 47°, had robust angles over 40°."""
+the true ones by several degrees, and most where the surface bends: on 50 perceived shoes
+(``benchmarks/grasp_angles.py``, docs/grasping.md), 1.1% of the grasps with a robust angle within
+25° were outside the friction cone on the true mesh, against 3% of those with a nominal angle
+within it."""
 UNSAFE_PENALTY = 10.0
 """Ranking cost added to a grasp over SAFE_ANGLE_DEG: more than all other terms together."""
 THICK_VOXELS = 4.0
