@@ -106,11 +106,12 @@ def room(seeds: list[int]) -> None:
                 true = math.degrees(closing_angle(mesh, c.T_world_ee, hand, c.open_width))
                 return f"open={c.open_width * 1000:.0f}mm true_angle={true:.1f}deg"
 
-            out = [f"seed={seed}", f"as_is: {best(from_perception(per).envelope, Hand(robot))}"]
+            envelope = from_perception(per).envelope
+            out = [f"seed={seed}", f"as_is: {best(envelope, Hand(robot))}"]
             for extra in (0.005, 0.010):
                 hand = Hand(robot)
                 hand.max_opening = robot.max_opening + extra
-                out.append(f"stroke+{extra * 1000:.0f}mm: {best(from_perception(per).envelope, hand)}")
+                out.append(f"stroke+{extra * 1000:.0f}mm: {best(envelope, hand)}")
             for level in (0.6, 0.7, 0.8):
                 solid, _ = world_grid(per.prob_obs[0], obs.origin, obs.voxel_size, obs.T_world_obs, level)
                 out.append(f"p>{level}: {best(solid, Hand(robot))}")

@@ -101,6 +101,25 @@ THICK_VOXELS = 4.0
 finger inside the object, where a voxel's error in the wall's position is a collision; across a
 body both fingers stay outside."""
 _HAND_OBJECT = "hand meets the object"
+
+
+def _jitters() -> tuple[np.ndarray, ...]:
+    """The jittered poses in the tool frame (4×4): moved ±JITTER along y and z, turned ±JITTER_DEG about z."""
+    out = []
+    for axis in (1, 2):
+        for d in (JITTER, -JITTER):
+            J = np.eye(4)
+            J[axis, 3] = d
+            out.append(J)
+    for deg in (JITTER_DEG, -JITTER_DEG):
+        a = math.radians(deg)
+        J = np.eye(4)
+        J[:2, :2] = [[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]
+        out.append(J)
+    return tuple(out)
+
+
+_JITTERS = _jitters()
 Clearance = Union[float, Callable[[Body], float]]
 """m the hand keeps from the scene: one figure, or one per scene body."""
 
@@ -321,16 +340,8 @@ class _Context:
         jittered neighbours (:data:`JITTER`, :data:`JITTER_DEG`); a neighbour whose pad meets no
         surface counts as a right angle."""
         worst = angle
-        R, c = T[:3, :3], T[:3, 3]
-        for k, d in ((1, JITTER), (1, -JITTER), (2, JITTER), (2, -JITTER), (None, JITTER_DEG), (None, -JITTER_DEG)):
-            T2 = T.copy()
-            if k is None:
-                a = math.radians(d)
-                turn = np.array([[math.cos(a), -math.sin(a), 0.0], [math.sin(a), math.cos(a), 0.0], [0.0, 0.0, 1.0]])
-                T2[:3, :3] = R @ turn  # about the tool z (the approach)
-            else:
-                T2[:3, 3] = c + d * R[:, k]
-            contacts = pad_contacts(self.surface, T2, self.pad, opening, PATCH_VOXELS * self.vs)
+        for J in _JITTERS:
+            contacts = pad_contacts(self.surface, T @ J, self.pad, opening, PATCH_VOXELS * self.vs)
             worst = max(worst, math.pi / 2 if contacts is None else contacts.angle)
         return worst
 
@@ -467,6 +478,7 @@ def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body
     along the approach and at the pregrasp pose."""
     request = coal.DistanceRequest()
     result = coal.DistanceResult()
+    needs = [clearance(body) if callable(clearance) else clearance for body in scene]
     boxes = hand.boxes(opening)
     for s in (0.0, 0.5, 1.0):
         Tp = T.copy()
@@ -476,10 +488,9 @@ def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body
             world = corners @ Tp[:3, :3].T + Tp[:3, 3]
             plo, phi = world.min(axis=0), world.max(axis=0)
             Tw = Tp @ piece.T_ee_piece
-            for body in scene:
+            for body, need in zip(scene, needs):
                 blo, bhi = _body_aabb(body)
                 gap = np.maximum(np.maximum(blo - phi, plo - bhi), 0.0)
-                need = clearance(body) if callable(clearance) else clearance
                 if np.linalg.norm(gap) >= need:
                     continue
                 result.clear()

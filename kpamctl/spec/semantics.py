@@ -21,7 +21,7 @@ from kpamctl.scene import RESERVED_NAMES, SCENE_KINDS, SceneKind
 from kpamctl.spec.profiles import bundled_profiles, load_profile, resolve_profile
 from kpamctl.spec.yamldoc import PathKey, YamlDocument
 from kpamctl.terms import TERM_TYPES, SpecContext
-from kpamctl.terms.base import scene_or_reserved_problem
+from kpamctl.terms.clearance import pair_problems
 
 class _Issue(NamedTuple):
     """A semantic problem at ``path``; ``at_key`` locates it on the mapping key, not the value."""
@@ -194,7 +194,7 @@ def _check_terms(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
 
 
 def _check_clearance_pairs(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
-    """``clearance.pairs``: known names, two different things of which one moves, each pair once."""
+    """``clearance.pairs``: each pair checked as a clearance term's ``between``, and given once."""
     pairs = _get(data, "clearance", "pairs")
     if not isinstance(pairs, list):
         return
@@ -203,25 +203,14 @@ def _check_clearance_pairs(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
         pair = entry.get("between") if isinstance(entry, dict) else None
         if not isinstance(pair, list) or len(pair) != 2 or not all(isinstance(n, str) for n in pair):
             continue  # the schema pass reported it
-        where = ("clearance", "pairs", i, "between")
-        bad = False
-        for j, name in enumerate(pair):
-            msg = scene_or_reserved_problem(name, ctx)
-            if msg:
-                bad = True
-                yield _Issue(where + (j,), msg)
-        if bad:
-            continue
-        if pair[0] == pair[1]:
-            yield _Issue(where, f"a clearance needs two different things, got '{pair[0]}' twice"
-                         + (" (the robot's own links keep clearance.min_distance)" if pair[0] == "robot" else ""))
-        elif "object" not in pair and "robot" not in pair:
-            yield _Issue(where, "scene objects do not move; a clearance between two of them is constant (name 'object' or 'robot')")
-        else:
-            key = frozenset(pair)
-            if key in seen:
-                yield _Issue(where, f"the pair {pair[0]}–{pair[1]} is already given a clearance at clearance.pairs[{seen[key]}]")
-            seen.setdefault(key, i)
+        problems = list(pair_problems(pair, ctx))
+        for problem in problems:
+            yield _Issue(("clearance", "pairs", i) + problem.where, problem.message)
+        key = frozenset(pair)
+        if not problems and key in seen:
+            yield _Issue(("clearance", "pairs", i, "between"),
+                         f"the pair {pair[0]}–{pair[1]} is already given a clearance at clearance.pairs[{seen[key]}]")
+        seen.setdefault(key, i)
 
 
 def _check_vectors(data: dict) -> Iterator[_Issue]:
@@ -261,9 +250,9 @@ def semantic_diagnostics(doc: YamlDocument, spec_dir: Path) -> list[Diagnostic]:
     if not isinstance(data, dict):
         return []
     issues: list[_Issue] = []
+    ctx = scene_context(data)
     for check in (_check_category(data), _check_robot(data, spec_dir), _check_scene(data, spec_dir),
-                  _check_terms(data, scene_context(data)), _check_clearance_pairs(data, scene_context(data)),
-                  _check_vectors(data)):
+                  _check_terms(data, ctx), _check_clearance_pairs(data, ctx), _check_vectors(data)):
         issues.extend(check)
     out = [doc.diagnostic(i.path, i.message, key=i.at_key) for i in issues]
     out.extend(_check_profile(data, spec_dir, doc))

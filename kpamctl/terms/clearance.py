@@ -13,22 +13,28 @@ import numpy as np
 from kpamctl.terms.base import PlaceKnot, Problem, Rows, SpecContext, TermType, as_rows, scene_or_reserved_problem
 
 
+def pair_problems(pair: list, ctx: SpecContext) -> Iterator[Problem]:
+    """What is wrong with a ``between`` pair (a clearance term's or a ``clearance.pairs`` entry's):
+    unknown names (at ``("between", i)``), the same thing twice, or two scene objects (at
+    ``("between",)``)."""
+    for i, name in enumerate(pair):
+        msg = scene_or_reserved_problem(name, ctx)
+        if msg:
+            yield Problem(("between", i), msg)
+    if len(pair) == 2 and pair[0] == pair[1] and isinstance(pair[0], str):
+        yield Problem(("between",), f"a clearance needs two different things, got '{pair[0]}' twice")
+    if len(pair) == 2 and "object" not in pair and "robot" not in pair:
+        yield Problem(("between",), "scene objects do not move; a clearance between two of them is constant (name 'object' or 'robot')")
+
+
 class Clearance(TermType):
     type_name = "clearance"
 
     @classmethod
     def extra_checks(cls, term: dict[str, Any], ctx: SpecContext) -> Iterator[Problem]:
         pair = term.get("between")
-        if not isinstance(pair, list):
-            return
-        for i, name in enumerate(pair):
-            msg = scene_or_reserved_problem(name, ctx)
-            if msg:
-                yield Problem(("between", i), msg)
-        if len(pair) == 2 and pair[0] == pair[1] and isinstance(pair[0], str):
-            yield Problem(("between",), f"a clearance needs two different things, got '{pair[0]}' twice")
-        if len(pair) == 2 and "object" not in pair and "robot" not in pair:
-            yield Problem(("between",), "scene objects do not move; a clearance between two of them is constant (name 'object' or 'robot')")
+        if isinstance(pair, list):
+            yield from pair_problems(pair, ctx)
 
     def __init__(self, term, task):
         super().__init__(term, task)
