@@ -146,6 +146,22 @@ def test_an_object_wider_than_the_stroke_has_no_grasp(hand):
     assert reasons.get("wider than the stroke", 0) + reasons.get("no exit within the stroke", 0) > 0
 
 
+def test_a_body_as_wide_as_the_stroke_less_the_least_clearances_is_grasped(hand):
+    """The widest body the stroke takes: its width plus the least finger clearance on each side.
+    At 100 mm (20 voxels of 5 mm) that sum is the 110 mm stroke exactly, and rounding in the
+    voxel centres' coordinates must not reject it; a voxel more is over."""
+    from kpamctl.grasp.antipodal import MIN_FINGER_CLEARANCE
+
+    width = hand.max_opening - 2 * MIN_FINGER_CLEARANCE
+    assert width == pytest.approx(0.100)
+    reasons: dict[str, int] = {}
+    found = sample_antipodal(block_grid((width, width, 0.06), vs=VS, n=40), hand, seed=0, n_samples=200, reasons=reasons)
+    assert found and all(g.candidate.open_width == pytest.approx(hand.max_opening) for g in found)
+    # every closing line across a face fits: none is refused for the stroke
+    assert reasons.get("wider than the stroke", 0) == 0 and reasons.get("no exit within the stroke", 0) == 0
+    assert sample_antipodal(block_grid((width + VS, width + VS, 0.06), vs=VS, n=40), hand, seed=0, n_samples=200) == []
+
+
 def test_approach_modes_are_honoured(hand):
     grid = block_grid((0.04, 0.04, 0.12))
     top = sample_antipodal(grid, hand, approach="top_down", n_samples=100)

@@ -64,9 +64,12 @@ MIN_FINGER_CLEARANCE = 0.005
 """m between the material and each open finger on the closing line, at least."""
 HAND_PAD = 0.004
 """m of free space wanted around the open (swept) hand pieces, beyond the voxels' own extent."""
-MARGIN_VOXELS = 0.5
+MARGIN_VOXELS = 0.4
 """The hand pad and the least finger clearance are at least this many voxels: a voxel model's
-surface may be off the true one by half a voxel (more from perception)."""
+surface may be off the true one by up to half a voxel (more from perception). At a shoe's 12.5 mm
+this is MIN_FINGER_CLEARANCE's 5 mm, so a body 8 voxels (100 mm) wide fits the WSG 50's 110 mm
+stroke; at half a voxel (6.25 mm a side) none did, though such shoes are 92–98 mm wide in truth
+(docs/results.md)."""
 ROOM_GOOD = 0.010
 """m: room beyond this earns nothing more in the ranking."""
 PATCH_VOXELS = 0.75
@@ -308,7 +311,7 @@ class _Context:
         outer = _cluster(np.append(lo_x[swept], lo), np.append(hi_x[swept], hi), mid, self.finger_gap)
         reach = max(outer[1] - mid, mid - outer[0])  # the sweep's material on either side of the centre
         opening = min(max_open, 2 * (reach + FINGER_CLEARANCE))
-        if opening / 2 - reach < self.min_clear:
+        if opening / 2 - reach < self.min_clear - 1e-9:  # a body exactly as wide as the stroke allows fits
             return "wider than the stroke"
         c = c + mid * R[:, 0]
         room = self._room(c, R, h, opening)
@@ -394,7 +397,7 @@ def _exits(ctx: _Context, p: np.ndarray, x: np.ndarray) -> list[float]:
     the first and the last exit within the stroke (less the finger clearances)."""
     vs = ctx.vs
     reach = ctx.hand.max_opening - 2 * ctx.min_clear
-    t = np.arange(0.25 * vs, reach + 0.25 * vs, 0.25 * vs)
+    t = np.arange(0.25 * vs, reach + 0.5 * vs, 0.25 * vs)  # past the stroke by a step: evaluate() judges the width
     ijk = np.floor((p + t[:, None] * x - ctx.grid.origin) / vs).astype(int)
     ok = np.all((ijk >= 0) & (ijk < np.array(ctx.occ.shape)), axis=1)
     filled = np.zeros(len(t), dtype=bool)
