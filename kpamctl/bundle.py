@@ -71,6 +71,8 @@ def object_to_npz(obj) -> bytes:
         "piece_vertices": np.vstack([p.vertices for p in obj.pieces]) if obj.pieces else np.zeros((0, 3)),
         "piece_names": np.array([p.name for p in obj.pieces]),
     }
+    if obj.shape_confidence is not None:
+        arrays["shape_confidence"] = np.array(obj.shape_confidence)
     for key, grid in (("occupancy", obj.occupancy), ("envelope", obj.envelope)):
         if grid is not None:
             arrays[key] = grid.occupancy
@@ -103,7 +105,8 @@ def object_from_npz(data: bytes):
              for key in ("occupancy", "envelope")}
     mesh = (a["mesh_vertices"], a["mesh_triangles"]) if "mesh_vertices" in a else None
     return ObjectModel(str(a["category"]), kp, pieces, conf, [g for g in a["grasps"]], grids["occupancy"], mesh,
-                       str(a["source"]), expected_error=err, envelope=grids["envelope"])
+                       str(a["source"]), expected_error=err, envelope=grids["envelope"],
+                       shape_confidence=float(a["shape_confidence"]) if "shape_confidence" in a else None)
 
 
 # ------------------------------------------------------------------------------ writing
@@ -360,7 +363,7 @@ def _rerun_perception(bundle: Bundle, task, obj, folder: Path) -> dict[str, Any]
     frame = folder / bundle.manifest["inputs"]["frame"]
     frame.parent.mkdir(parents=True, exist_ok=True)
     frame.write_bytes(bundle.files[bundle.manifest["inputs"]["frame"]])
-    again = from_perception(perceive(frame, task.category, workspace=task.workspace))
+    again = from_perception(perceive(frame, task.category, workspace=task.workspace), confidence=obj.shape_confidence)
     kp = max(float(np.linalg.norm(again.keypoints[n] - obj.keypoints[n])) for n in obj.keypoints)
     diff = {}
     for key in ("occupancy", "envelope"):

@@ -279,7 +279,13 @@ def plan(
     load_s = time.perf_counter() - t
     run.obj = obj
     try:
-        result = plan_restarts(task, obj, restarts=restarts, workers=workers, save_qp=save_qp, seed_path=run.seed)
+        if rgbd is not None:  # the confident shape when the completion leaves no grasp or no plan
+            from kpamctl.plan.perceived import plan_perceived
+
+            result, run.obj = plan_perceived(perceived, lambda o: plan_restarts(task, o, restarts=restarts, workers=workers,
+                                                                                 save_qp=save_qp, seed_path=run.seed), obj=obj)
+        else:
+            result = plan_restarts(task, obj, restarts=restarts, workers=workers, save_qp=save_qp, seed_path=run.seed)
     except PreflightError as exc:
         _preflight_failed(exc, run, report_file, bundle)
     run.result, report = result, result.report
@@ -290,7 +296,7 @@ def plan(
         typer.echo(json.dumps(report.to_dict(), indent=2))
     else:
         stage = "perceive " if rgbd is not None else "load     "
-        typer.echo(f"{stage} {load_s:6.3f} s  {spec} + {object} ({len(obj.pieces)} pieces, {len(obj.keypoints)} keypoints)")
+        typer.echo(f"{stage} {load_s:6.3f} s  {spec} + {object} ({len(run.obj.pieces)} pieces, {len(run.obj.keypoints)} keypoints)")
         for stage, secs in report.times.items():
             typer.echo(f"{stage:9s} {secs:6.3f} s")
         typer.echo(f"status    {report.status} after {report.sqp_iterations} SQP iterations, {report.grasps_tried} grasp(s) tried"

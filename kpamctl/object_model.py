@@ -47,6 +47,9 @@ class ObjectModel:
     grasp_geometry: OccupancyGrid | None = None
     """Where grasps are sampled when that differs from the planning geometry (the keypoints-only
     baseline grasps what the camera saw but plans with no geometry); None: the usual grids."""
+    shape_confidence: float | None = None
+    """The probability the completion was cut at when above the network's own thresholds (the
+    confident shape, :data:`CONFIDENT_CUTS`); None: the network's thresholds."""
 
 
 def _fail(path: Path, message: str, where: str = "$") -> InputError:
@@ -168,23 +171,40 @@ def save_object_json(model: ObjectModel, path: str | Path, mesh_file: str | None
     path.write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
 
 
-def from_perception(perception) -> ObjectModel:
+CONFIDENT_CUTS = (0.7, 0.8)
+"""Probabilities the completion is cut at, in turn, when the network's own cut leaves no grasp or no
+feasible plan (:func:`kpamctl.plan.perceived.plan_perceived`). A shoe's unseen side is where the
+completion is least sure and most often too wide; above these levels only material the network is
+confident of remains. Measured with ``kpamctl eval specs/shoe_on_shelf.yaml --instances 50``
+(docs/results.md): test seeds 2000050–99 64% → 74%, 2000000–49 84% → 88%."""
+
+
+def from_perception(perception, confidence: float | None = None) -> ObjectModel:
     """The object model of a :class:`kpamctl.perception.Perception` (world frame, metres): the
     predicted walls as its occupancy (what the fingers meet), the predicted envelope as its
-    envelope (what the scene meets)."""
+    envelope (what the scene meets). ``confidence`` (a probability, 0–1): cut both at least there
+    instead of at the network's thresholds (the confident shape); recorded as ``shape_confidence``.
+    The keypoints and the mesh are the network's either way."""
     from kpamctl.errors import InputError
     from kpamctl.perception.resample import world_grid
 
-    envelope = perception.occupancy
-    if not envelope.occupancy.any():
-        raise InputError(f"{perception.frame_path}: shape completion found no object geometry")
     obs = perception.observation
-    walls, _ = world_grid(perception.prob_obs[1], obs.origin, obs.voxel_size, obs.T_world_obs, perception.thresholds["walls"])
+    envelope, walls_level = perception.occupancy, perception.thresholds["walls"]
+    if confidence is not None:
+        if not 0.0 < confidence < 1.0:
+            raise InputError(f"shape confidence must be a probability between 0 and 1, got {confidence}")
+        envelope, _ = world_grid(perception.prob_obs[0], obs.origin, obs.voxel_size, obs.T_world_obs,
+                                 max(confidence, perception.thresholds["envelope"]))
+        walls_level = max(confidence, walls_level)
+    if not envelope.occupancy.any():
+        raise InputError(f"{perception.frame_path}: shape completion found no object geometry"
+                         + (f" above probability {confidence}" if confidence is not None else ""))
+    walls, _ = world_grid(perception.prob_obs[1], obs.origin, obs.voxel_size, obs.T_world_obs, walls_level)
     if not walls.occupancy.any():
         walls = envelope
     keypoints = {n: np.asarray(perception.keypoints[i], dtype=float) for i, n in enumerate(perception.keypoint_names)}
-    confidence = {n: float(perception.confidence[i]) for i, n in enumerate(perception.keypoint_names)}
+    kp_confidence = {n: float(perception.confidence[i]) for i, n in enumerate(perception.keypoint_names)}
     errors = {n: float(perception.expected_error[i]) for i, n in enumerate(perception.keypoint_names)}
-    return ObjectModel(perception.category, keypoints, exact_pieces(walls), confidence, [], walls,
+    return ObjectModel(perception.category, keypoints, exact_pieces(walls), kp_confidence, [], walls,
                        (perception.mesh_vertices, perception.mesh_triangles), str(perception.frame_path),
-                       expected_error=errors, envelope=envelope)
+                       expected_error=errors, envelope=envelope, shape_confidence=confidence)

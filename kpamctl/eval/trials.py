@@ -181,6 +181,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     """All requested geometries' trials on one seed (those already on disk are reused)."""
     from kpamctl.perception.baselines import object_for
     from kpamctl.perception.perceive import perceive
+    from kpamctl.plan.perceived import plan_perceived
     from kpamctl.plan.planner import plan
     from kpamctl.plan.trajectory import save_trajectory
     from kpamctl.synth import synth_frame
@@ -225,7 +226,10 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
             continue
         t0 = time.perf_counter()
         try:
-            planned = plan(task, obj)
+            if g == "completion":  # kPAM-SC as `kpamctl plan --rgbd` runs it, the confident shape included
+                planned = plan_perceived(perception, lambda o: plan(task, o), obj=obj).result
+            else:
+                planned = plan(task, obj)
         except KpamError as exc:  # a pre-flight check refused this object model (exit 4 in `plan`)
             trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
             trial.outcome = "grasp failure" if "grasp" in str(exc) else "planning failure"
