@@ -176,7 +176,7 @@ CONFIDENT_CUTS = (0.7, 0.8)
 feasible plan (:func:`kpamctl.plan.perceived.plan_perceived`). A shoe's unseen side is where the
 completion is least sure and most often too wide; above these levels only material the network is
 confident of remains. Measured with ``kpamctl eval specs/shoe_on_shelf.yaml --instances 50``
-(docs/results.md): test seeds 2000050–99 64% → 74%, 2000000–49 84% → 88%."""
+(docs/results.md): test seeds 2000050–99 64% → 72–74%, 2000000–49 84% → 88%."""
 
 
 def from_perception(perception, confidence: float | None = None) -> ObjectModel:
