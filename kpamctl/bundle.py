@@ -73,6 +73,8 @@ def object_to_npz(obj) -> bytes:
     }
     if obj.shape_confidence is not None:
         arrays["shape_confidence"] = np.array(obj.shape_confidence)
+    if obj.sole_top_z is not None:
+        arrays["sole_top_z"] = np.array(obj.sole_top_z)
     for key, grid in (("occupancy", obj.occupancy), ("envelope", obj.envelope)):
         if grid is not None:
             arrays[key] = grid.occupancy
@@ -106,7 +108,8 @@ def object_from_npz(data: bytes):
     mesh = (a["mesh_vertices"], a["mesh_triangles"]) if "mesh_vertices" in a else None
     return ObjectModel(str(a["category"]), kp, pieces, conf, [g for g in a["grasps"]], grids["occupancy"], mesh,
                        str(a["source"]), expected_error=err, envelope=grids["envelope"],
-                       shape_confidence=float(a["shape_confidence"]) if "shape_confidence" in a else None)
+                       shape_confidence=float(a["shape_confidence"]) if "shape_confidence" in a else None,
+                       sole_top_z=float(a["sole_top_z"]) if "sole_top_z" in a else None)
 
 
 # ------------------------------------------------------------------------------ writing

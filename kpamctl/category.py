@@ -17,6 +17,9 @@ class Category:
     extent_m: tuple[float, float] = (0.0, float("inf"))
     """Plausible range (m) of the largest horizontal dimension of the *observed* object (its points
     seen in one frame, so at most the true size): outside it, the object is not of this category."""
+    sole_axis: tuple[str, str] | None = None
+    """Keypoints (rear, front) along a sole whose top edge stands proud of the rest (a shoe's welt):
+    perception finds that edge's height in the depth points (:mod:`kpamctl.perception.sole_line`)."""
 
 
 CATEGORIES: dict[str, Category] = {
@@ -40,6 +43,7 @@ CATEGORIES: dict[str, Category] = {
         },
         description="shoes: a sole outline with a lofted upper and a collar opening",
         extent_m=(0.15, 0.36),  # 22–32 cm long; a view may foreshorten or clip a little
+        sole_axis=("heel_bottom", "toe"),
     ),
 }
 

@@ -47,6 +47,9 @@ class ObjectModel:
     grasp_geometry: OccupancyGrid | None = None
     """Where grasps are sampled when that differs from the planning geometry (the keypoints-only
     baseline grasps what the camera saw but plans with no geometry); None: the usual grids."""
+    sole_top_z: float | None = None
+    """World z (m) where the object's sole ends, when perception saw it (a shoe's welt,
+    :mod:`kpamctl.perception.sole_line`): grasps keep their pads' lower edge off just under it."""
     shape_confidence: float | None = None
     """The probability the completion was cut at when above the network's own thresholds (the
     confident shape, :data:`CONFIDENT_CUTS`); None: the network's thresholds."""
@@ -207,4 +210,5 @@ def from_perception(perception, confidence: float | None = None) -> ObjectModel:
     errors = {n: float(perception.expected_error[i]) for i, n in enumerate(perception.keypoint_names)}
     return ObjectModel(perception.category, keypoints, exact_pieces(walls), kp_confidence, [], walls,
                        (perception.mesh_vertices, perception.mesh_triangles), str(perception.frame_path),
-                       expected_error=errors, envelope=envelope, shape_confidence=confidence)
+                       expected_error=errors, envelope=envelope, shape_confidence=confidence,
+                       sole_top_z=(perception.support_z + perception.sole_top) if np.isfinite(perception.sole_top) else None)

@@ -103,6 +103,16 @@ THICK_VOXELS = 4.0
 """Squeezed material thinner than this many voxels ranks lower: a wall a few voxels thick puts a
 finger inside the object, where a voxel's error in the wall's position is a collision; across a
 body both fingers stay outside."""
+SOLE_BELOW = 0.007
+"""m: grasps whose fingertips end this far or less under a perceived sole's top ..."""
+SOLE_ABOVE = 0.001
+"""m: ... or this far or less above it rank after the others (:data:`SOLE_PENALTY`): the pads' lower
+edge would rest on the sole's corner, where it stands proud of the upper. On 60 validation shoes,
+9.8% of the grasps with fingertips within 1 cm under the true sole top, and none of those from 0
+to 3 cm above it, were outside the friction cone on the true mesh (``benchmarks/grasp_angles.py
+--heights``)."""
+SOLE_PENALTY = 5.0
+"""Ranking cost added to such a grasp: more than the other terms together but below UNSAFE_PENALTY."""
 _HAND_OBJECT = "hand meets the object"
 
 
@@ -161,7 +171,8 @@ def antipodal_grasps(grid: OccupancyGrid, hand: Hand, **kwargs) -> list[GraspCan
 def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None = None, approach: str = "top_down",
                      pregrasp_offset: float = 0.10, scene: Sequence[Body] = (), clearance: Clearance = 0.0,
                      q_ref: np.ndarray | None = None, n_samples: int = 300, seed: int = 0,
-                     max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None) -> list[AntipodalGrasp]:
+                     max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None,
+                     sole_top_z: float | None = None) -> list[AntipodalGrasp]:
     """Antipodal grasps on the occupancy ``grid`` (world, z up) for ``hand``, best first.
 
     ``surface``: the object's surface samples (default: the grid's exposed faces). ``approach``:
@@ -169,7 +180,8 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     ``scene``: static world bodies the hand must keep ``clearance`` (m, or a function of the body
     giving it) from at the grasp and along the approach. ``q_ref`` (rad): with it, each of the best ``max_ik`` grasps is solved by IK from
     there and the unreachable ones are dropped. ``reasons``: a dict to count rejections in (by
-    reason). Deterministic for a given ``seed``."""
+    reason). ``sole_top_z`` (m, world): where a perceived sole ends; grasps whose fingertips end
+    just under it rank after the others (:data:`SOLE_BELOW`). Deterministic for a given ``seed``."""
     if approach not in APPROACH_CONES_DEG:
         raise ValueError(f"grasp approach must be one of {', '.join(APPROACH_CONES_DEG)}, got {approach!r}")
     occ = np.asarray(grid.occupancy, dtype=bool)
@@ -181,6 +193,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
         return []
     reasons = {} if reasons is None else reasons
     ctx = _Context(grid, occ, grid.origin + (idx + 0.5) * grid.voxel_size, surface, hand, pregrasp_offset, reasons)
+    ctx.sole_top_z = sole_top_z
     cone = math.radians(APPROACH_CONES_DEG[approach])
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)
@@ -281,6 +294,7 @@ class _Context:
         self.centroid = centres.mean(axis=0)
         self.radius = max(float(np.linalg.norm(centres - self.centroid, axis=1).max()), self.vs)
         self.cone = FRICTION_CONE
+        self.sole_top_z: float | None = None
         finger = next(b for b in hand.boxes(hand.max_opening) if b.finger)
         self.hand_pad = max(HAND_PAD, MARGIN_VOXELS * self.vs)
         """m kept free around the open hand (the voxels' own extent aside)."""
@@ -335,6 +349,10 @@ class _Context:
                 + WEIGHTS["room"] * (1.0 - min(room, ROOM_GOOD) / ROOM_GOOD)
                 + WEIGHTS["offset"] * min(offset / self.radius, 1.0)
                 + (UNSAFE_PENALTY if robust > math.radians(SAFE_ANGLE_DEG) else 0.0))
+        if self.sole_top_z is not None:
+            tip = float(c[2] + pad.z_hi * R[2, 2])  # world z where the fingertips end
+            if -SOLE_BELOW <= tip - self.sole_top_z <= SOLE_ABOVE:
+                cost += SOLE_PENALTY
         closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)
         return _Frame(T, closed, opening, angle, robust, room, offset, cost)
 

@@ -67,6 +67,9 @@ class Perception:
     segmentation: str
     support_z: float
     timings_ms: dict[str, float] = field(default_factory=dict)
+    sole_top: float = float("nan")
+    """m above the support: where the sole ends on the visible side, for categories with a
+    ``sole_axis`` (:mod:`kpamctl.perception.sole_line`); NaN when not found or not a sole."""
 
     def keypoint_dict(self) -> dict[str, np.ndarray]:
         """name → (3,) world position, metres."""
@@ -153,9 +156,19 @@ def perceive(
     lap("mesh")
     pts, nrm = sample_surface(verts, tris, POINT_CLOUD_SIZE, seed=0)
     lap("point_cloud")
+    sole = float("nan")
+    axis = CATEGORIES[category].sole_axis
+    if axis is not None:
+        from kpamctl.perception.sole_line import sole_top
+
+        names = list(kp_meta["keypoint_names"])
+        above = seg.points_world[seg.points_world[:, 2] > seg.support_z + 0.002]
+        sole = sole_top(above, seg.support_z, keypoints[names.index(axis[0])], keypoints[names.index(axis[1])],
+                        frame.T_world_camera[:3, 3])
+        lap("sole_line")
     times["total"] = 1000 * (time.perf_counter() - t0)
     return Perception(category, frame.path, list(kp_meta["keypoint_names"]), keypoints, confidence, expected, grid,
-                      verts, tris, pts, nrm, obs, prob, th, seg.method, seg.support_z, times)
+                      verts, tris, pts, nrm, obs, prob, th, seg.method, seg.support_z, times, sole)
 
 
 def save_object_file(perception: Perception, path: str | os.PathLike[str]) -> Path:

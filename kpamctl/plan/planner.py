@@ -203,7 +203,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
         pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,
         scene=world.static if world is not None else (),
         clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
-        q_ref=np.asarray(task.start_q) if task is not None else None)
+        q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z)
 
 
 FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])
