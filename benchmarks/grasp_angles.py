@@ -156,14 +156,13 @@ def heights(first: int, n: int, top: int) -> None:
             sole_top = params["sole_thickness"] + params["heel_drop"]
             robot, world = world_for(task)
             hand = Hand(robot)
-            tip_z = hand.pad_region().z_hi  # tool frame: the fingertips' end of the pads
             solid = from_perception(per).envelope
             for g in antipodal.sample_antipodal(
                     solid, hand, surface=grid_surface(solid), pregrasp_offset=task.pregrasp_offset, scene=world.static,
                     clearance=lambda b: planning_clearance(task, "robot/hand", f"{b.owner}/{b.name}", False),
                     q_ref=np.asarray(task.start_q), max_candidates=top, max_ik=2 * top):
                 T = g.candidate.T_world_ee
-                tip = T[2, 3] + tip_z * T[2, 2] - per.support_z
+                tip = hand.pad_region().tip_z(T) - per.support_z
                 true = closing_angle(mesh, T, hand, g.candidate.open_width)
                 rows.append((tip - sole_top, math.degrees(g.robust_angle), math.degrees(true)))
             print(f"seed {seed}: {len(rows)} grasps so far", file=sys.stderr)

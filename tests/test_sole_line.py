@@ -58,7 +58,7 @@ def test_grasps_whose_fingertips_end_just_under_the_sole_top_rank_last():
     hand = Hand(RobotModel.builtin("iiwa14_wsg50"))
     grid = block_grid((0.04, 0.06, 0.10), vs=VS)
     plain = sample_antipodal(grid, hand, seed=0, n_samples=200)
-    tip = lambda g: float(g.candidate.T_world_ee[2, 3] + hand.pad_region().z_hi * g.candidate.T_world_ee[2, 2])  # noqa: E731
+    tip = lambda g: hand.pad_region().tip_z(g.candidate.T_world_ee)  # noqa: E731
     sole = tip(plain[0]) + SOLE_BELOW / 2  # the best plain grasp ends just under this "sole"
     kept = sample_antipodal(grid, hand, seed=0, n_samples=200, sole_top_z=sole)
     assert kept and not (-SOLE_BELOW <= tip(kept[0]) - sole <= 0.001)

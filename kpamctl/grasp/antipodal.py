@@ -192,8 +192,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     if not len(surface.points):
         return []
     reasons = {} if reasons is None else reasons
-    ctx = _Context(grid, occ, grid.origin + (idx + 0.5) * grid.voxel_size, surface, hand, pregrasp_offset, reasons)
-    ctx.sole_top_z = sole_top_z
+    ctx = _Context(grid, occ, grid.origin + (idx + 0.5) * grid.voxel_size, surface, hand, pregrasp_offset, reasons, sole_top_z)
     cone = math.radians(APPROACH_CONES_DEG[approach])
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)
@@ -276,7 +275,7 @@ class _Context:
     surface samples, the hand and its margins, the object's centroid and radius."""
 
     def __init__(self, grid: OccupancyGrid, occ: np.ndarray, centres: np.ndarray, surface: Surface, hand: Hand,
-                 pregrasp_offset: float, reasons: dict[str, int]):
+                 pregrasp_offset: float, reasons: dict[str, int], sole_top_z: float | None = None):
         self.grid, self.occ, self.centres, self.surface, self.hand = grid, occ, centres, surface, hand
         self.reasons = reasons
         padded = np.pad(occ, 1, constant_values=False)
@@ -294,7 +293,8 @@ class _Context:
         self.centroid = centres.mean(axis=0)
         self.radius = max(float(np.linalg.norm(centres - self.centroid, axis=1).max()), self.vs)
         self.cone = FRICTION_CONE
-        self.sole_top_z: float | None = None
+        self.sole_top_z = sole_top_z
+        """World z (m) of a perceived sole's top, or None."""
         finger = next(b for b in hand.boxes(hand.max_opening) if b.finger)
         self.hand_pad = max(HAND_PAD, MARGIN_VOXELS * self.vs)
         """m kept free around the open hand (the voxels' own extent aside)."""
@@ -349,10 +349,8 @@ class _Context:
                 + WEIGHTS["room"] * (1.0 - min(room, ROOM_GOOD) / ROOM_GOOD)
                 + WEIGHTS["offset"] * min(offset / self.radius, 1.0)
                 + (UNSAFE_PENALTY if robust > math.radians(SAFE_ANGLE_DEG) else 0.0))
-        if self.sole_top_z is not None:
-            tip = float(c[2] + pad.z_hi * R[2, 2])  # world z where the fingertips end
-            if -SOLE_BELOW <= tip - self.sole_top_z <= SOLE_ABOVE:
-                cost += SOLE_PENALTY
+        if self.sole_top_z is not None and -SOLE_BELOW <= pad.tip_z(T) - self.sole_top_z <= SOLE_ABOVE:
+            cost += SOLE_PENALTY
         closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)
         return _Frame(T, closed, opening, angle, robust, room, offset, cost)
 

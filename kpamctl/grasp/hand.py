@@ -47,6 +47,10 @@ class PadRegion(NamedTuple):
     z_lo: float
     z_hi: float
 
+    def tip_z(self, T_world_ee: np.ndarray) -> float:
+        """World z (m) where the pads end towards the fingertips, the tool at ``T_world_ee``."""
+        return float(T_world_ee[2, 3] + self.z_hi * T_world_ee[2, 2])
+
 
 class Hand:
     """The tool-attached collision pieces of ``robot`` as a function of the gripper opening."""

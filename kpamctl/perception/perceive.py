@@ -145,6 +145,7 @@ def perceive(
         prob = predict_occupancy(occ_model, obs.grid[None], device)[0]
         lap("completion")
     h = obs.voxel_size
+    names = list(kp_meta["keypoint_names"])
     keypoints = obs.to_world(obs.origin + pos_g[0] * h)
     expected = sigma_g[0] * h
     confidence = 1.0 - np.exp(-CONFIDENCE_TOLERANCE / np.maximum(expected, 1e-9))
@@ -161,13 +162,12 @@ def perceive(
     if axis is not None:
         from kpamctl.perception.sole_line import sole_top
 
-        names = list(kp_meta["keypoint_names"])
         above = seg.points_world[seg.points_world[:, 2] > seg.support_z + 0.002]
         sole = sole_top(above, seg.support_z, keypoints[names.index(axis[0])], keypoints[names.index(axis[1])],
                         frame.T_world_camera[:3, 3])
         lap("sole_line")
     times["total"] = 1000 * (time.perf_counter() - t0)
-    return Perception(category, frame.path, list(kp_meta["keypoint_names"]), keypoints, confidence, expected, grid,
+    return Perception(category, frame.path, names, keypoints, confidence, expected, grid,
                       verts, tris, pts, nrm, obs, prob, th, seg.method, seg.support_z, times, sole)
 
 
