@@ -47,3 +47,15 @@ def test_an_object_that_is_not_where_the_plan_thinks_fails_the_check(planned, ru
     result = run_cli("check", traj, "--truth", moved)
     assert result.code == 4
     assert "the grasp does not close on the true object" in result.err or "VIOLATED" in result.out
+
+
+def test_the_true_shoe_lies_on_its_support_plane_not_a_voxel_under_it(tmp_path):
+    """Test seed 2000061's sole: one ray's parity once marked a voxel under the table inside the
+    shoe, so the resting shoe "collided" with the table by 2.5 mm (a false execution failure)."""
+    from kpamctl.synth import synth_frame
+
+    res = synth_frame(REPO / "specs" / "shoe_on_shelf.yaml", 2000061, tmp_path / "f.npz")
+    truth = load_truth(res.truth_path)
+    assert truth.occupancy.occupancy[:, :, 0].sum() == 0  # the layer just under the support plane
+    assert truth.occupancy.occupancy[:, :, 1].sum() > 1000  # the sole, on it
+    assert min(p.hull_vertices[:, 2].min() for p in truth.pieces) == pytest.approx(0.0, abs=1e-9)

@@ -117,7 +117,9 @@ CONSTRAINTS = [
     {"type": "axis_alignment", "axis": [0, 0, 1], "target_axis": [0, 1, 0], "tolerance_deg": 5},
     {"type": "containment", "container": "container", "margin": 0.005},
     {"type": "clearance", "between": ["object", "table"], "min_distance": 0.4},
-    {"type": "support", "plane": "container.floor_center", "tolerance": 0.01},
+    # on the floor inside the walls (a face anchor), so the band must clear the planner's 13 mm
+    # from the floor: 1 cm of band was met only beside the container, at the floor's height
+    {"type": "support", "plane": "container.floor_center", "tolerance": 0.02},
 ]
 
 

@@ -15,6 +15,7 @@ from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
 from kpamctl.object_model import ObjectModel
 
 TRUTH_VOXEL = 0.0025  # m: the true mesh is voxelised this finely for the collision re-check
+OCCUPANCY_RAYS = 3  # ray-parity votes per voxel centre (odd: a majority decides)
 
 
 def load_truth(path: str | Path, voxel_size: float = TRUTH_VOXEL) -> ObjectModel:
@@ -40,7 +41,11 @@ def load_truth(path: str | Path, voxel_size: float = TRUTH_VOXEL) -> ObjectModel
     centres = (lo + (idx + 0.5) * voxel_size).astype(np.float32)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F))
-    inside = scene.compute_occupancy(o3d.core.Tensor(centres)).numpy() > 0.5
+    # inside by a majority of OCCUPANCY_RAYS ray-parity votes, and within the mesh's bounds: one
+    # ray grazing a flat sole's edge miscounts, and marked a stray voxel under the support plane
+    # (a resting shoe then "collided" with the table by one voxel)
+    votes = scene.compute_occupancy(o3d.core.Tensor(centres), nsamples=OCCUPANCY_RAYS).numpy() > 0.5
+    inside = votes & np.all((centres >= V.min(axis=0)) & (centres <= V.max(axis=0)), axis=1)
     grid = OccupancyGrid(inside.reshape(tuple(n)), lo, voxel_size)
     names = [str(s) for s in data["keypoint_names"]]
     keypoints = {name: np.asarray(data["keypoints"][i], float) for i, name in enumerate(names)}

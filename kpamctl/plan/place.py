@@ -11,7 +11,7 @@ ends across the peg it must go over. Each seed's tool pose is solved by IK, then
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -27,6 +27,7 @@ from kpamctl.robot.model import RobotModel
 from kpamctl.spec.model import TaskSpec, TermSpec
 from kpamctl.plan.aim import aim_terms
 from kpamctl.terms import TERM_TYPES
+from kpamctl.terms.base import Rows
 from kpamctl.transforms import make_transform, rotation_rpy
 
 
@@ -182,15 +183,18 @@ its target, an axis on its direction). Not ``support``: its cost form is the obj
 plane, the edge of its band, where the clearance forbids the object to be."""
 
 
-def _centring_terms(task: TaskSpec) -> list:
-    """Each place constraint of a CENTRED_COST_TYPES type, as its cost form (weight 1)."""
-    out = []
+def _centring_terms(task: TaskSpec) -> list[Callable[[PoseKnot], Rows]]:
+    """Each place constraint of a CENTRED_COST_TYPES type as its cost form (weight 1), and each
+    ``support`` constraint as the middle of its band (:meth:`Support.band_middle`): residual rows
+    of a knot, zero with the object in the middle of every tolerance."""
+    out: list[Callable[[PoseKnot], Rows]] = []
     for t in task.constraints:
         kind = TERM_TYPES[t.type]
-        if t.type not in CENTRED_COST_TYPES:
-            continue
-        params = {k: v for k, v in t.params.items() if k not in ("tolerance", "tolerance_deg")}
-        out.append(kind(TermSpec(t.type, "cost", {**params, "weight": 1.0}, t.where), task))
+        if t.type == "support":
+            out.append(kind(t, task).band_middle)
+        elif t.type in CENTRED_COST_TYPES:
+            params = {k: v for k, v in t.params.items() if k not in ("tolerance", "tolerance_deg")}
+            out.append(kind(TermSpec(t.type, "cost", {**params, "weight": 1.0}, t.where), task).evaluate)
     return out
 
 
@@ -210,7 +214,7 @@ def keypoint_step(task: TaskSpec, X0: np.ndarray, keypoints: dict[str, np.ndarra
 
     for _ in range(KEYPOINT_STEP_ITERATIONS if costs else 0):
         knot = knot_at(X)
-        rows = [t.evaluate(knot) for t in costs]
+        rows = [residual(knot) for residual in costs]
         r = np.concatenate([rw.values for rw in rows])
         J = np.vstack([rw.jac for rw in rows])
         step = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(4), J.T @ r)

@@ -440,16 +440,22 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         if not control.wants_grasp(rank):
             break
         report.grasps_tried += 1
-        grasp = Grasp(cand.T_world_ee, cand.width, cand.open_width)
         t = time.perf_counter()
-        problem = TrajectoryProblem(task, robot, world, layout, grasp, bodies, obj.keypoints, hull, envelope=envelope,
-                                    hand_object_min=min(HAND_OBJECT_MIN, max(room - 0.001, 0.0005)),
-                                    keypoint_errors=obj.expected_error)
-        placed = solve_place(task, robot, world, grasp.T_world_ee, bodies, obj.keypoints, hull, task.start_q, envelope=envelope,
-                             keypoint_errors=obj.expected_error)
-        if best_place is None or placed.result.violation < best_place.result.violation:
-            best_place = placed
-        path = initial_path(problem, placed.q) if placed.feasible else None
+        # the grasp as ranked, then its finger-swapped twin when the first leaves no place or no
+        # initial path: the wrist turn the place needs may run the last joint into its limit one
+        # way and not the other
+        for T_grasp in (cand.T_world_ee, cand.T_world_ee @ FLIP_ABOUT_APPROACH):
+            grasp = Grasp(T_grasp, cand.width, cand.open_width)
+            problem = TrajectoryProblem(task, robot, world, layout, grasp, bodies, obj.keypoints, hull, envelope=envelope,
+                                        hand_object_min=min(HAND_OBJECT_MIN, max(room - 0.001, 0.0005)),
+                                        keypoint_errors=obj.expected_error)
+            placed = solve_place(task, robot, world, grasp.T_world_ee, bodies, obj.keypoints, hull, task.start_q, envelope=envelope,
+                                 keypoint_errors=obj.expected_error)
+            if best_place is None or placed.result.violation < best_place.result.violation:
+                best_place = placed
+            path = initial_path(problem, placed.q) if placed.feasible else None
+            if path is not None or seed_path is not None:
+                break
         if path is not None:
             path = restart_path(path, (range(0, layout.pregrasp + 1), range(layout.lift, layout.preplace + 1)), restart, robot.lower, robot.upper)
         ik_time += time.perf_counter() - t

@@ -23,6 +23,18 @@ class Primitive:
     file: str | None = None
 
 
+@dataclass(frozen=True)
+class Face:
+    """The extent of a flat face an anchor lies on, as bounds in the anchor's own x and y (metres).
+
+    A ``support`` on that anchor keeps the object's bottom within these bounds: on the board, not
+    beside it.
+    """
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+
+
 class SceneKind:
     """One kind of scene object, built from its (schema-validated) spec parameters.
 
@@ -40,6 +52,11 @@ class SceneKind:
         return {"origin": np.eye(4), **self._anchors()}
 
     def _anchors(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def faces(self) -> dict[str, Face]:
+        """Anchors that lie on a bounded flat face (a box top, a shelf board) → that face's extent.
+        Anchors not listed here bound no support: their plane is unlimited."""
         return {}
 
     def anchor_names(self) -> list[str]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kpamctl.scene.base import Primitive, SceneKind
+from kpamctl.scene.base import Face, Primitive, SceneKind
 from kpamctl.transforms import translation
 
 
@@ -14,6 +14,10 @@ class Box(SceneKind):
     def _anchors(self) -> dict[str, np.ndarray]:
         sx, sy, sz = self.params["size"]
         return {"center": np.eye(4), "top_center": translation([0.0, 0.0, sz / 2])}
+
+    def faces(self) -> dict[str, Face]:
+        sx, sy, _ = self.params["size"]
+        return {"top_center": Face((-sx / 2, -sy / 2), (sx / 2, sy / 2))}
 
     def primitives(self) -> list[Primitive]:
         return [Primitive("box", "box", tuple(self.params["size"]), np.eye(4))]

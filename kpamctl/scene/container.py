@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kpamctl.scene.base import Primitive, SceneKind
+from kpamctl.scene.base import Face, Primitive, SceneKind
 from kpamctl.transforms import translation
 
 
@@ -23,6 +23,10 @@ class Container(SceneKind):
             "center": translation([0.0, 0.0, wall + height / 2]),
             "rim_center": translation([0.0, 0.0, wall + height]),
         }
+
+    def faces(self) -> dict[str, Face]:
+        ix, iy, _ = self.params["inner"]
+        return {"floor_center": Face((-ix / 2, -iy / 2), (ix / 2, iy / 2))}
 
     def primitives(self) -> list[Primitive]:
         ix, iy, h = self.params["inner"]

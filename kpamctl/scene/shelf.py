@@ -3,13 +3,14 @@
 ``boards`` are the heights of the boards' top surfaces above the pose (the centre of the footprint
 on the floor). Anchors per board i: ``board<i>_center`` (centre of the top surface) and
 ``board<i>_front_edge`` (middle of its front edge); ``board_center``/``front_edge`` are the top board.
+Each lies on its board's top face (``faces``): a ``support`` on it keeps the object on the board.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from kpamctl.scene.base import Primitive, SceneKind
+from kpamctl.scene.base import Face, Primitive, SceneKind
 from kpamctl.transforms import translation
 
 
@@ -28,6 +29,16 @@ class Shelf(SceneKind):
             out[f"board{i}_front_edge"] = translation([-depth / 2, 0.0, height])
         out["board_center"] = out[f"board{len(boards) - 1}_center"]
         out["front_edge"] = out[f"board{len(boards) - 1}_front_edge"]
+        return out
+
+    def faces(self) -> dict[str, Face]:
+        width, depth = self.params["width"], self.params["depth"]
+        center = Face((-depth / 2, -width / 2), (depth / 2, width / 2))
+        front = Face((0.0, -width / 2), (depth, width / 2))
+        out: dict[str, Face] = {}
+        for i in range(len(self.params["boards"])):
+            out[f"board{i}_center"], out[f"board{i}_front_edge"] = center, front
+        out["board_center"], out["front_edge"] = center, front
         return out
 
     def primitives(self) -> list[Primitive]:

@@ -10,6 +10,7 @@ import numpy as np
 
 from kpamctl.robot.builtin import BUILTIN_ROBOTS
 from kpamctl.scene import SCENE_KINDS, SceneKind
+from kpamctl.scene.base import Face
 from kpamctl.spec.profiles import DEFAULT_PROFILE, load_profile, resolve_profile
 from kpamctl.spec.yamldoc import format_path
 from kpamctl.transforms import pose_from_spec
@@ -40,6 +41,10 @@ class SceneObject:
     def anchor(self, name: str) -> np.ndarray:
         """World pose (4×4, metres) of one of the object's anchor frames."""
         return self.T_world_object @ self.kind.anchors()[name]
+
+    def face(self, name: str) -> Face | None:
+        """The bounded flat face the anchor ``name`` lies on (bounds in the anchor's x, y), if any."""
+        return self.kind.faces().get(name)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,10 @@
 
 h(v) = n·(v − p0) over the object's hull vertices (n: the anchor's z axis). Constraint: the lowest
 vertex at most ``tolerance`` above the plane (h_min − tol ≤ 0) and none below it (−h ≤ 0 for the
-vertices near the bottom). Cost: w·h_min² (residual √w h_min).
+vertices near the bottom). Where the anchor lies on a bounded face (a shelf board, a box top, a
+container floor: ``SceneKind.faces``), the vertices near the bottom also stay within the face:
+u_max − u_hi ≤ 0, u_lo − u_min ≤ 0, and the same in v, with (u, v) the vertex in the anchor's x, y
+(metres) — on the board, not beside it at the board's height. Cost: w·h_min² (residual √w h_min).
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ import numpy as np
 
 from kpamctl.terms.base import PlaceKnot, Rows, TermType, as_rows
 
-BOTTOM_BAND = 0.02  # metres: vertices this close to the lowest one get a "not below" row
+BOTTOM_BAND = 0.02  # metres: vertices this close to the lowest one get a "not below" row and stay on the face
 
 
 class Support(TermType):
@@ -24,6 +27,18 @@ class Support(TermType):
         T = task.scene[obj].anchor(anchor)
         self.normal = T[:3, 2].copy()
         self.point = T[:3, 3] + T[:3, :3] @ np.asarray(self.params.get("offset", [0.0, 0.0, 0.0]), dtype=float)
+        self.origin = T[:3, 3].copy()
+        self.in_plane = T[:3, :2].T.copy()  # rows: the anchor's x and y axes (world)
+        self.face = task.scene[obj].face(anchor)
+
+    def band_middle(self, knot: PlaceKnot) -> Rows:
+        """A constraint's centring residual (m): the lowest vertex's height above the plane less
+        half the tolerance — zero with the object in the middle of its band, clear of the plane
+        (the cost form aims at the plane itself). The place seed's keypoint step uses it."""
+        V, JV = knot.points(knot.hull)
+        h = (V - self.point) @ self.normal
+        low = int(np.argmin(h))
+        return as_rows("cost", h[low] - float(self.params["tolerance"]) / 2, self.normal @ JV[low], knot.nq)
 
     def evaluate(self, knot: PlaceKnot) -> Rows:
         V, JV = knot.points(knot.hull)
@@ -34,5 +49,13 @@ class Support(TermType):
             w = np.sqrt(self.weight)
             return as_rows("cost", w * h[low], w * Jh[low], knot.nq)
         near = np.flatnonzero(h <= h[low] + BOTTOM_BAND)
-        values = np.concatenate([[h[low] - float(self.params["tolerance"])], -h[near]])
-        return as_rows("ineq", values, np.vstack([Jh[low], -Jh[near]]), knot.nq)
+        values = [[h[low] - float(self.params["tolerance"])], -h[near]]
+        jac = [Jh[low][None, :], -Jh[near]]
+        if self.face is not None:
+            uv = (V[near] - self.origin) @ self.in_plane.T  # (n, 2) metres in the anchor's x, y
+            Juv = np.einsum("ai,mij->maj", self.in_plane, JV[near])  # (n, 2, nq)
+            for axis in (0, 1):
+                top, bottom = int(np.argmax(uv[:, axis])), int(np.argmin(uv[:, axis]))
+                values.append([uv[top, axis] - self.face.hi[axis], self.face.lo[axis] - uv[bottom, axis]])
+                jac.append(np.vstack([Juv[top, axis], -Juv[bottom, axis]]))
+        return as_rows("ineq", np.concatenate(values), np.vstack(jac), knot.nq)
