@@ -44,16 +44,18 @@ place:
     # millimetres off the true one misses it
     - {type: support, plane: shelf.board_center, weight: 10.0}
     # heel-to-toe straight along the shelf: aim inside the 10° bound, not at its edge (perceived
-    # keypoints are a few millimetres off: a degree or so over a shoe's length)
-    - {type: keypoint_axis_alignment, from: heel_bottom, to: toe, target_axis: [0, 1, 0], weight: 1.0}
+    # keypoints are a few millimetres off: a degree or so over a shoe's length). At weight 1 the
+    # path's smoothness still held the place at the bound's edge (seeds 2000018, -29: 9.7° and
+    # 10.0° planned, over 10° for the true keypoints); at 10 they plan at 2–4°
+    - {type: keypoint_axis_alignment, from: heel_bottom, to: toe, target_axis: [0, 1, 0], weight: 10.0}
     # centred on the board: heel and toe on the board's centre line (its y-z plane) ...
     - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [1, 0, 0], weight: 1.0}
     - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [1, 0, 0], weight: 1.0}
     # ... and heel and toe equally far either side of its middle (its x-z plane): the shoe centred
     # along the board, clear of both side walls (pulling the heel alone to the middle pushed the toe
-    # into the far wall)
-    - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 0.5}
-    - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 0.5}
+    # into the far wall). At 0.5 the transfer's smoothness left shoes 1–2 cm from the near wall
+    - {type: point_to_plane, keypoint: heel_bottom, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 5.0}
+    - {type: point_to_plane, keypoint: toe, target: shelf.board_center, plane_normal: [0, 1, 0], weight: 5.0}
 
 clearance: {min_distance: 0.01}
 trajectory: {knots: 30, profile: sqp_default}
