@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--geometry", default="completion")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT))
-    from kpamctl.eval.trials import _judge
+    from kpamctl.eval.trials import judge_trajectory
     from kpamctl.synth import synth_frame
 
     trials = sorted((args.folder / "trials" / args.geometry).glob("*.json"))
@@ -44,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
                 now += trial["outcome"] == "success"
                 continue
             res = synth_frame(spec, int(trial["seed"]), Path(tmp) / "frame.npz")
-            outcome, reason, _ = _judge(args.folder / trial["trajectory"], spec, res.truth_path)
+            outcome, reason, _ = judge_trajectory(args.folder / trial["trajectory"], spec, res.truth_path)
             n += 1
             now += outcome == "success"
             if outcome != trial["outcome"]:

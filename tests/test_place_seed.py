@@ -10,7 +10,8 @@ import kpamctl.plan.planner as planner_module
 from kpamctl.geometry.convex import ConvexPiece
 from kpamctl.object_model import ObjectModel
 from kpamctl.plan.place import refined_seeds
-from kpamctl.plan.planner import FLIP_ABOUT_APPROACH, plan
+from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
+from kpamctl.plan.planner import plan
 from kpamctl.spec.validate import load_task
 from kpamctl.transforms import make_transform
 from tests.conftest import REPO

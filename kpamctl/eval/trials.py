@@ -139,7 +139,7 @@ def _margin_only(p) -> bool:
     return _true_object_pair(p) and p.distance >= min(p.required, 0.0)
 
 
-def _judge(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str, dict[str, Any]]:
+def judge_trajectory(traj_path: Path, spec_path: str, truth_path: Path) -> tuple[str, str, dict[str, Any]]:
     """(outcome, reason, details) of a trajectory against the truth (``kpamctl check --truth``)."""
     from kpamctl.eval.dense_check import check_files
 
@@ -248,7 +248,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         save_trajectory(planned.trajectory, traj_path)
         trial.trajectory = str(traj_path.relative_to(out))
         t0 = time.perf_counter()
-        trial.outcome, trial.reason, details = _judge(traj_path, spec_path, res.truth_path)
+        trial.outcome, trial.reason, details = judge_trajectory(traj_path, spec_path, res.truth_path)
         trial.times_s["check"] = round(time.perf_counter() - t0, 4)
         trial.true_min_clearance, trial.place, trial.grasp = details["true_min_clearance"], details["place"], details["grasp"]
         trial.grasp_angle_deg = details["grasp_angle_deg"]

@@ -52,7 +52,7 @@ import numpy as np
 from kpamctl.geometry.bodies import Body
 from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.grasp.contact import FRICTION_CONE, pad_contacts
-from kpamctl.grasp.hand import Hand
+from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH, Hand
 from kpamctl.grasp.surface import Surface, grid_surface
 from kpamctl.grasp.topdown import FINGER_CLEARANCE, SQUEEZE_VOXELS, GraspCandidate
 
@@ -220,7 +220,6 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
                 else:
                     _count(reasons, frame)
     found.sort(key=lambda f: f.cost)
-    flip = np.diag([-1.0, -1.0, 1.0, 1.0])  # the same fingers, the wrist turned 180° about the approach
     kept = _Suppressor()
     out: list[AntipodalGrasp] = []
     ik_tried = 0
@@ -235,7 +234,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
             if kept.duplicate(frame):
                 continue
         kept.add(frame)
-        for T in (frame.T, frame.T @ flip):
+        for T in (frame.T, frame.T @ FLIP_ABOUT_APPROACH):  # the wrist turned 180° about the approach
             if scene and not _scene_clear(T, hand, frame.opening, scene, clearance, pregrasp_offset):
                 _count(reasons, "hand meets the scene")
                 continue

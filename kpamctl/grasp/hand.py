@@ -39,6 +39,10 @@ class HandPiece(NamedTuple):
     T_ee_piece: np.ndarray
 
 
+FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])
+"""Half a turn about the tool z: a parallel-jaw grasp with its fingers swapped, the same grasp."""
+
+
 class PadRegion(NamedTuple):
     """The space between the finger pads at an opening, in the tool frame (m): the closed fingers
     squeeze whatever lies in ``|x| < opening / 2``, ``|y| ≤ half_y`` and ``z_lo ≤ z ≤ z_hi``."""

@@ -180,7 +180,8 @@ KEYPOINT_STEP_ITERATIONS = 20
 CENTRED_COST_TYPES = ("point_to_point", "point_to_plane", "keypoint_axis_alignment", "axis_alignment")
 """Term types whose cost form is zero at the centre of the constraint's tolerance (a keypoint on
 its target, an axis on its direction). Not ``support``: its cost form is the object touching the
-plane, the edge of its band, where the clearance forbids the object to be."""
+plane, the edge of its band, where the clearance forbids the object to be; the keypoint step aims
+at the band's middle instead (:meth:`Support.band_middle`)."""
 
 
 def _centring_terms(task: TaskSpec) -> list[Callable[[PoseKnot], Rows]]:

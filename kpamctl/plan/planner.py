@@ -21,6 +21,7 @@ from kpamctl.geometry.bodies import bodies_from_pieces
 from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pieces_within_budget
 from kpamctl.geometry.scene_bodies import scene_bodies
+from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
 from kpamctl.grasp.topdown import GraspCandidate, topdown_grasps
 from kpamctl.object_model import ObjectModel
 from kpamctl.optim.sqp import SQPResult, solve_sqp
@@ -204,10 +205,6 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
         scene=world.static if world is not None else (),
         clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
         q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z)
-
-
-FLIP_ABOUT_APPROACH = np.diag([-1.0, -1.0, 1.0, 1.0])
-"""Half a turn about the tool z: a parallel-jaw grasp with its fingers swapped, the same grasp."""
 
 
 def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray | None) -> tuple[GraspCandidate, np.ndarray] | None:

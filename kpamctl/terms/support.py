@@ -31,20 +31,22 @@ class Support(TermType):
         self.in_plane = T[:3, :2].T.copy()  # rows: the anchor's x and y axes (world)
         self.face = task.scene[obj].face(anchor)
 
+    def _heights(self, knot: PlaceKnot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """Hull vertices (world, m) and their Jacobians, their heights above the plane (m) and
+        those heights' Jacobians, and the lowest vertex's index."""
+        V, JV = knot.points(knot.hull)
+        h = (V - self.point) @ self.normal
+        return V, JV, h, np.einsum("i,mij->mj", self.normal, JV), int(np.argmin(h))
+
     def band_middle(self, knot: PlaceKnot) -> Rows:
         """A constraint's centring residual (m): the lowest vertex's height above the plane less
         half the tolerance — zero with the object in the middle of its band, clear of the plane
         (the cost form aims at the plane itself). The place seed's keypoint step uses it."""
-        V, JV = knot.points(knot.hull)
-        h = (V - self.point) @ self.normal
-        low = int(np.argmin(h))
-        return as_rows("cost", h[low] - float(self.params["tolerance"]) / 2, self.normal @ JV[low], knot.nq)
+        _, _, h, Jh, low = self._heights(knot)
+        return as_rows("cost", h[low] - float(self.params["tolerance"]) / 2, Jh[low], knot.nq)
 
     def evaluate(self, knot: PlaceKnot) -> Rows:
-        V, JV = knot.points(knot.hull)
-        h = (V - self.point) @ self.normal
-        Jh = np.einsum("i,mij->mj", self.normal, JV)
-        low = int(np.argmin(h))
+        V, JV, h, Jh, low = self._heights(knot)
         if self.is_cost:
             w = np.sqrt(self.weight)
             return as_rows("cost", w * h[low], w * Jh[low], knot.nq)
