@@ -6,6 +6,7 @@ Exit codes: 0 ok, 1 internal error, 2 usage error, 3 invalid spec or input file,
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from enum import Enum
@@ -101,10 +102,19 @@ def import_kpam_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Where to write the kpamctl spec.", show_default=False)],
 ) -> None:
     """Convert a kPAM optimisation config into a kpamctl task spec (assumptions noted at its top)."""
+    from kpamctl.fileio import check_outputs
     from kpamctl.kpam_import import import_kpam
 
+    check_outputs({"-o/--output": output}, inputs=[source])
     result = import_kpam(source, output)
     typer.echo(f"wrote {output} ({len(result.assumptions)} assumptions noted at its top; review them)")
+
+
+def _finite(value: float | None) -> float | None:
+    """Typer callback: refuse NaN and infinite option values (FloatRange lets NaN through)."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"{value} is not a finite number")
+    return value
 
 
 def _camera_options(text: str | None) -> dict | None:
@@ -117,11 +127,16 @@ def _camera_options(text: str | None) -> dict | None:
         if not sep:
             raise typer.BadParameter(f"'{item}' is not KEY=VALUE", param_hint="--camera")
         try:
-            out[key.strip()] = tuple(float(v) for v in value.split(";")) if key.strip() == "target" else float(value)
+            numbers = tuple(float(v) for v in value.split(";"))
         except ValueError:
             raise typer.BadParameter(f"'{value}' is not a number", param_hint="--camera") from None
+        if not all(math.isfinite(v) for v in numbers):
+            raise typer.BadParameter(f"{key.strip()}={value}: not a finite number", param_hint="--camera")
+        out[key.strip()] = numbers if key.strip() == "target" else numbers[0] if len(numbers) == 1 else numbers
     for k in ("width", "height"):
         if k in out:
+            if not isinstance(out[k], float) or not out[k].is_integer():
+                raise typer.BadParameter(f"{k}={out[k]}: not a whole number of pixels", param_hint="--camera")
             out[k] = int(out[k])
     return out
 
@@ -137,9 +152,13 @@ def synth(
     camera: Annotated[Optional[str], typer.Option("--camera", help="Override the camera draw: distance=0.8,elevation_deg=50,azimuth_deg=10,width=640,height=480,fx=525,target=x;y;z")] = None,
 ) -> None:
     """Render a synthetic RGBD frame of SPEC's scene with a never-seen instance; ground truth goes to a separate file."""
-    from kpamctl.synth import synth_frame
+    from kpamctl.fileio import all_or_nothing, check_outputs
+    from kpamctl.synth import synth_frame, truth_path_for
 
-    result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=_camera_options(camera))
+    camera_options = _camera_options(camera)
+    check_outputs({"-o/--output": output, "truth file": truth_path_for(output)}, inputs=[spec, mesh, keypoints])
+    with all_or_nothing():  # the frame and its truth, or neither
+        result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=camera_options)
     typer.echo(f"wrote {result.frame_path} and {result.truth_path} ({result.category} seed {result.seed}, {result.visible_pixels} object pixels)")
 
 
@@ -157,8 +176,11 @@ def synth_dataset_cmd(
     from kpamctl.errors import InputError
     from kpamctl.synth import synth_dataset
 
+    from kpamctl.fileio import check_outputs
+
     if category not in CATEGORIES:
         raise InputError(f"unknown category '{category}'; known: {', '.join(CATEGORIES)}")
+    check_outputs({}, folders={"-o/--output": output})
     result = synth_dataset(category, split, n, output, workers=workers, seed_offset=seed_offset)
     typer.echo(f"{output}: {result.written} written, {result.skipped} already there, {result.samples_per_s:.1f} samples/s")
 
@@ -173,12 +195,15 @@ def train(
     epochs: Annotated[Optional[int], typer.Option("--epochs", min=1, help="Epochs (default per network).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Training seed.")] = 0,
     device: Annotated[str, typer.Option("--device", help="cpu, or cuda where a GPU exists.")] = "cpu",
-    max_minutes: Annotated[float, typer.Option("--max-minutes", help="Stop after this long, keeping the best epoch.")] = 28.0,
+    max_minutes: Annotated[float, typer.Option("--max-minutes", min=0.0, callback=_finite, help="Stop after this long, keeping the best epoch.")] = 28.0,
 ) -> None:
     """Train a perception network on synthetic samples; writes weights, metadata and the validation curve."""
     from kpamctl.perception.train import train_completion, train_keypoints
     from kpamctl.perception.weights import PACKAGE_WEIGHTS
 
+    from kpamctl.fileio import check_outputs
+
+    check_outputs({}, inputs=[data, val], folders={"--out": out})
     fn = train_keypoints if kind is ModelKind.keypoints else train_completion
     kwargs = {"val_dir": val, "seed": seed, "device": device, "max_minutes": max_minutes}
     if epochs is not None:
@@ -199,8 +224,10 @@ def perceive(
     """Keypoints and completed geometry of the object in FRAME, written as an object file."""
     from kpamctl.perception.perceive import perceive as run_perceive
     from kpamctl.perception.perceive import save_object_file
+    from kpamctl.fileio import check_outputs
     from kpamctl.spec.validate import load_task
 
+    check_outputs({"-o/--output": output}, inputs=[frame, spec])
     workspace = load_task(spec).workspace if spec is not None else None
     result = run_perceive(frame, category, workspace=workspace, weights_dir=weights)
     path = save_object_file(result, output)
@@ -250,9 +277,12 @@ def plan(
         raise typer.BadParameter("give either --object OBJ (an object file) or --rgbd FRAME (perception runs first)", param_hint="--object/--rgbd")
     from kpamctl.bundle import RunRecord
     from kpamctl.errors import PreflightError
+    from kpamctl.fileio import all_or_nothing, check_outputs
     from kpamctl.plan.preflight import check_start
     from kpamctl.plan.seeds import plan_restarts, seed_rows
 
+    check_outputs({"-o/--output": output, "--save-qp": save_qp, "--viz": viz, "--png": png, "--report": report_file,
+                   "--bundle": bundle}, inputs=[spec, object, rgbd, seed_trajectory])
     t = time.perf_counter()
     task = load_task(spec)
     command = {"command": "plan", "spec": spec, "object": object, "rgbd": rgbd, "output": output,
@@ -263,10 +293,6 @@ def plan(
     except PreflightError as exc:
         _preflight_failed(exc, run, report_file, bundle)
     run.seed = seed_rows(task, seed_trajectory)
-    from kpamctl.viz import check_output
-
-    check_output(viz, "--viz")
-    check_output(png, "--png")
     if rgbd is not None:
         from kpamctl.object_model import from_perception
         from kpamctl.perception.perceive import perceive as run_perceive
@@ -289,7 +315,9 @@ def plan(
     except PreflightError as exc:
         _preflight_failed(exc, run, report_file, bundle)
     run.result, report = result, result.report
-    _write_report_and_bundle(run, report_file, bundle)
+    if result.trajectory is None:
+        with all_or_nothing():
+            _write_report_and_bundle(run, report_file, bundle)
     for note in report.notes:
         typer.echo(f"note: {note}", err=True)
     if format is OutputFormat.json:
@@ -318,18 +346,21 @@ def plan(
         from kpamctl.plan.embed import add_observed_points
 
         add_observed_points(result.trajectory.embedded, perceived.observation.to_world(perceived.observation.points_obs))
-    save_trajectory(result.trajectory, output)
+    with all_or_nothing():  # the trajectory, report, bundle and pictures, or none of them
+        _write_report_and_bundle(run, report_file, bundle)
+        save_trajectory(result.trajectory, output)
+        pictures: list[Path] = []
+        if viz is not None or png is not None:
+            from kpamctl.viz import write_pictures
+
+            pictures = write_pictures(result.trajectory, page=viz, png=png, source=output)
     if format is OutputFormat.text:
         mc = report.min_clearance
         if mc:
             typer.echo(f"clearance {mc['distance']:+.4f} m minimum at knot {mc['knot']} ({mc['pair'][0]} vs {mc['pair'][1]})")
         typer.echo(f"wrote {output}")
-    if viz is not None or png is not None:
-        from kpamctl.viz import write_pictures
-
-        for written in write_pictures(result.trajectory, page=viz, png=png, source=output):
-            if format is OutputFormat.text:
-                typer.echo(f"wrote {written}")
+        for written in pictures:
+            typer.echo(f"wrote {written}")
 
 
 @app.command()
@@ -338,7 +369,7 @@ def check(
     spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec (default: the one the trajectory names).")] = None,
     object: Annotated[Optional[Path], typer.Option("--object", help="Object file (.json/.npz) whose geometry moves with the grasp.")] = None,
     truth: Annotated[Optional[Path], typer.Option("--truth", help="A synthetic frame's .truth.npz: judge against the true object (clearance, place constraints, grasp).")] = None,
-    step: Annotated[float, typer.Option("--step", min=0.001, max=0.1, help="Largest motion of any point between checked states, metres.")] = 0.01,
+    step: Annotated[float, typer.Option("--step", min=0.001, max=0.1, callback=_finite, help="Largest motion of any point between checked states, metres.")] = 0.01,
     format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
 ) -> None:
     """Re-check a trajectory densely against the scene: minimum clearance per pair; exit 4 on any violation."""
@@ -407,7 +438,9 @@ def eval_cmd(
 ) -> None:
     """Synth → perceive → plan → check on never-seen instances; a Table-II-style results.md; last line task=… n=… success=…."""
     from kpamctl.eval.trials import run_eval
+    from kpamctl.fileio import check_outputs
 
+    check_outputs({}, inputs=[spec], folders={"-o/--output": output})
     summary = run_eval(spec, instances, seed=seed, workers=workers, out_dir=output, geometries=geometry or ["completion"],
                        physics=physics, pages=not no_pages)
     for g in summary.geometries:
@@ -431,6 +464,9 @@ def replay(
     from kpamctl.errors import ReplayMismatch
     from kpamctl.plan.trajectory import save_trajectory
 
+    from kpamctl.fileio import check_outputs
+
+    check_outputs({"-o/--output": output}, inputs=[bundle])
     result = replay_bundle(bundle, perception=not no_perception)
     if output is not None and result.trajectory is not None:
         save_trajectory(result.trajectory, output)
@@ -465,8 +501,11 @@ def _write_report_and_bundle(run, report_file: Path | None, bundle: Path | None)
 
 def _preflight_failed(exc, run, report_file: Path | None, bundle: Path | None) -> None:
     """A pre-flight check stopped ``plan``: a short summary, the report and bundle; exit 4."""
+    from kpamctl.fileio import all_or_nothing
+
     run.error = exc
-    _write_report_and_bundle(run, report_file, bundle)
+    with all_or_nothing():
+        _write_report_and_bundle(run, report_file, bundle)
     _echo(f"no feasible plan (pre-flight check '{exc.check}'): {exc}", err=True)
     if exc.term:
         _echo(f"  violated: {exc.term}", err=True)
@@ -482,7 +521,7 @@ def simulate(
     spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec (default: the one embedded in the trajectory).")] = None,
     video: Annotated[Optional[Path], typer.Option("--video", help="Write a video (.mp4 needs imageio-ffmpeg, .gif needs Pillow); rendered headless with EGL.")] = None,
     frames: Annotated[Optional[Path], typer.Option("--frames", help="Write PNG frames into this folder (rendered headless with EGL).")] = None,
-    grip_force: Annotated[Optional[float], typer.Option("--grip-force", min=0.1, help="Gripper clamping force, newtons (default 40).")] = None,
+    grip_force: Annotated[Optional[float], typer.Option("--grip-force", min=0.1, max=1000.0, callback=_finite, help="Gripper clamping force, newtons (default 40).")] = None,
     format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
 ) -> None:
     """Execute a plan in MuJoCo against the true object: where it lands, slip, scene contacts; exit 4 on a physics failure."""
@@ -494,11 +533,14 @@ def simulate(
         from kpamctl.plan.embed import spec_for
     except ImportError as exc:
         raise InputError(f"simulate needs the physics extra (pip install 'kpamctl[physics]'): {exc}") from None
+    from kpamctl.fileio import all_or_nothing, check_outputs
     from kpamctl.plan.trajectory import load_trajectory
 
+    check_outputs({"--video": video}, inputs=[trajectory, truth, spec], folders={"--frames": frames})
     traj = load_trajectory(trajectory)
-    result = simulate_plan(traj, truth, video=video, frames=frames, spec=spec_for(traj, trajectory, spec),
-                           options=SimOptions(grip_force=grip_force))
+    with all_or_nothing():  # the video and the frames, or neither
+        result = simulate_plan(traj, truth, video=video, frames=frames, spec=spec_for(traj, trajectory, spec),
+                               options=SimOptions(grip_force=grip_force))
     if format is OutputFormat.json:
         typer.echo(json.dumps(result.to_dict(), indent=2))
     else:

@@ -35,8 +35,14 @@ class QP:
     n: int
 
     def save(self, path: str | Path) -> None:
-        """Write the QP to an .npz for inspection (``--save-qp``)."""
-        np.savez_compressed(path, P=self.P.toarray(), q=self.q, G=self.G.toarray(), h=self.h, A=self.A.toarray(), b=self.b, lb=self.lb, ub=self.ub, n=self.n)
+        """Write the QP to an .npz for inspection (``--save-qp``), atomically."""
+        import io
+
+        from kpamctl.fileio import write_atomic
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, P=self.P.toarray(), q=self.q, G=self.G.toarray(), h=self.h, A=self.A.toarray(), b=self.b, lb=self.lb, ub=self.ub, n=self.n)
+        write_atomic(path, buf.getvalue())
 
 
 def build_qp(P: sp.csc_matrix, c: np.ndarray, x: np.ndarray, lin: Linearization, linear: LinearConstraints,

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from kpamctl.errors import InputError
+from kpamctl.fileio import all_or_nothing, check_file_output, check_outputs
 
 if TYPE_CHECKING:
     from kpamctl.plan.trajectory import Trajectory
@@ -20,16 +21,10 @@ __all__ = ["write_page", "write_png", "write_pictures", "view_file", "check_outp
 
 
 def check_output(path: str | Path | None, option: str = "output") -> None:
-    """InputError (exit 3) naming ``option`` when ``path`` cannot be written as a file: its folder
-    does not exist, or it is a folder. ``None`` is fine (nothing asked)."""
-    if path is None:
-        return
-    p = Path(path)
-    if p.is_dir():
-        raise InputError(f"{option} {p}: is a folder; give a file name")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise InputError(f"{option} {p}: folder {parent} does not exist")
+    """InputError (exit 3) naming ``option`` when ``path`` cannot be written as a file (see
+    :func:`kpamctl.fileio.check_file_output`). ``None`` is fine (nothing asked)."""
+    if path is not None:
+        check_file_output(option, Path(path))
 
 
 def write_page(traj: "Trajectory", path: str | Path, *, title: str | None = None, source: str | Path = "") -> "PageInfo":
@@ -67,10 +62,11 @@ def write_pictures(traj: "Trajectory", page: str | Path | None = None, png: str 
         return []
     scene = plan_scene(traj, source)
     out = []
-    if page is not None:
-        out.append(write_page_for(scene, page).path)
-    if png is not None:
-        out.append(write_png_for(scene, png))
+    with all_or_nothing():  # the page and the picture, or neither
+        if page is not None:
+            out.append(write_page_for(scene, page).path)
+        if png is not None:
+            out.append(write_png_for(scene, png))
     return out
 
 
@@ -79,8 +75,7 @@ def view_file(trajectory: str | Path, page: str | Path, png: str | Path | None =
     page (and PNG)."""
     from kpamctl.plan.trajectory import load_trajectory
 
-    check_output(page, "-o/--output")
-    check_output(png, "--png")
+    check_outputs({"-o/--output": page, "--png": png}, inputs=[trajectory])
     if not Path(trajectory).is_file():
         raise InputError(f"{trajectory}: trajectory file not found")
     return write_pictures(load_trajectory(trajectory), page, png, source=trajectory)

@@ -1,0 +1,41 @@
+"""Every limit kpamctl puts on its inputs, in one place (listed for users in docs/limits.md).
+
+Each limit is where the input enters; going past it is a located input error (exit 3) naming the
+field and the limit, never a Python error deeper down and never a run that eats the machine. The
+values are sized to hold every file kpamctl itself writes with a wide margin (measured sizes are in
+docs/limits.md) while keeping a hostile file of a few kB to a few seconds and a few hundred MB.
+"""
+
+from __future__ import annotations
+
+# ------------------------------------------------------------------------------ YAML and JSON text
+MAX_SPEC_BYTES = 1 << 20
+"""Bytes: a task spec, solver profile or kPAM config (the shipped specs are 2–5 kB)."""
+MAX_DOCUMENT_BYTES = 256 << 20
+"""Bytes: a trajectory or object JSON file (a trajectory with its embedded object is 1–3 MB)."""
+MAX_YAML_NODES = 2_000_000
+"""Values in one YAML/JSON document after alias expansion (an alias bomb of 2 kB has 10⁷)."""
+MAX_YAML_ALIASES = 1_000
+"""Alias uses (``*name``) in one YAML document (the shipped specs use none)."""
+MAX_YAML_DEPTH = 100
+"""Nesting depth of lists and mappings in one YAML/JSON document (a spec nests 6 deep)."""
+MAX_INTEGER_DIGITS = 30
+"""Digits of an integer literal: larger ones are not a count or an index of anything."""
+
+# ------------------------------------------------------------------------------ bundles (.kpam.zip)
+MAX_BUNDLE_MEMBERS = 10_000
+"""Members in one bundle (a bundle with a user robot and its meshes has tens)."""
+MAX_BUNDLE_MEMBER_BYTES = 128 << 20
+"""Bytes of one bundle member once inflated (a 640×480 frame is about 2 MB)."""
+MAX_BUNDLE_TOTAL_BYTES = 256 << 20
+"""Bytes of all the members a bundle lists, once inflated."""
+
+# ------------------------------------------------------------------------------ arrays and grids
+MAX_GRID_VOXELS = 96 ** 3
+"""Cells of an object file's occupancy grid (perception writes 32³-sized grids)."""
+MAX_KNOTS = 10_000
+"""Knots in a trajectory or a seed trajectory (a plan has about 40)."""
+MAX_FRAME_PIXELS = 4096 * 4096
+"""Pixels of an RGBD frame (or a synthetic camera): 16.7 megapixels."""
+MAX_COORDINATE_M = 1_000.0
+"""Metres: the largest magnitude of a position anywhere in the world (poses, keypoints, origins)."""
