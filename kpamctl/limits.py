@@ -29,6 +29,9 @@ MAX_BUNDLE_MEMBER_BYTES = 128 << 20
 """Bytes of one bundle member once inflated (a 640×480 frame is about 2 MB)."""
 MAX_BUNDLE_TOTAL_BYTES = 256 << 20
 """Bytes of all the members a bundle lists, once inflated."""
+MAX_BUNDLE_MANIFEST_BYTES = 4 << 20
+"""Bytes of a bundle's manifest.json once inflated (a plan's is about 2 kB; listing
+MAX_BUNDLE_MEMBERS members takes about 1 MB)."""
 
 # ------------------------------------------------------------------------------ arrays and grids
 MAX_GRID_VOXELS = 96 ** 3
@@ -39,3 +42,9 @@ MAX_FRAME_PIXELS = 4096 * 4096
 """Pixels of an RGBD frame (or a synthetic camera): 16.7 megapixels."""
 MAX_COORDINATE_M = 1_000.0
 """Metres: the largest magnitude of a position anywhere in the world (poses, keypoints, origins)."""
+
+# ------------------------------------------------------------------------------ truth files (judges)
+MAX_TRUTH_TRIANGLES = 2_000_000
+"""Triangles of a truth file's mesh (procedural objects have about 10⁴)."""
+MAX_TRUTH_VOXELS = 160 ** 3
+"""Cells of the judges' 2.5 mm grid over the true object (a 0.3 m shoe needs about 3·10⁵)."""

@@ -13,6 +13,7 @@ import numpy as np
 from kpamctl.errors import InputError
 from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
 from kpamctl.object_model import ObjectModel
+from kpamctl.truth_file import read_truth_file, truth_grid_extent
 
 TRUTH_VOXEL = 0.0025  # m: the true mesh is voxelised this finely for the collision re-check
 OCCUPANCY_RAYS = 3  # ray-parity votes per voxel centre (odd: a majority decides)
@@ -23,20 +24,9 @@ def load_truth(path: str | Path, voxel_size: float = TRUTH_VOXEL) -> ObjectModel
     world-axis grid whose layers start at the support plane, as convex pieces."""
     import open3d as o3d
 
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except Exception as exc:  # noqa: BLE001 - any unreadable archive is bad input
-        raise InputError(f"{path}: not a readable truth file: {exc}") from None
-    for key in ("vertices", "triangles", "keypoint_names", "keypoints", "category"):
-        if key not in data:
-            raise InputError(f"{path}: truth file lacks '{key}'")
-    V, F = np.asarray(data["vertices"], float), np.asarray(data["triangles"], np.uint32)
-    support = float(data.get("support_z", V[:, 2].min()))
-    lo, hi = V.min(axis=0) - voxel_size, V.max(axis=0) + voxel_size
-    lo[2] = support - voxel_size
-    n = np.ceil((hi - lo) / voxel_size).astype(int)
+    truth = read_truth_file(path)
+    V, F = truth.vertices, truth.triangles.astype(np.uint32)
+    lo, n = truth_grid_extent(truth, voxel_size)
     idx = np.stack(np.meshgrid(*(np.arange(k) for k in n), indexing="ij"), axis=-1).reshape(-1, 3)
     centres = (lo + (idx + 0.5) * voxel_size).astype(np.float32)
     scene = o3d.t.geometry.RaycastingScene()
@@ -47,7 +37,8 @@ def load_truth(path: str | Path, voxel_size: float = TRUTH_VOXEL) -> ObjectModel
     votes = scene.compute_occupancy(o3d.core.Tensor(centres), nsamples=OCCUPANCY_RAYS).numpy() > 0.5
     inside = votes & np.all((centres >= V.min(axis=0)) & (centres <= V.max(axis=0)), axis=1)
     grid = OccupancyGrid(inside.reshape(tuple(n)), lo, voxel_size)
-    names = [str(s) for s in data["keypoint_names"]]
-    keypoints = {name: np.asarray(data["keypoints"][i], float) for i, name in enumerate(names)}
+    if not inside.any():
+        raise InputError(f"{truth.path}: the true mesh encloses no volume at {voxel_size * 1000:g} mm")
+    keypoints = {name: truth.keypoints[i].copy() for i, name in enumerate(truth.keypoint_names)}
     pieces = exact_pieces(grid)  # judge the truth as it is
-    return ObjectModel(str(data["category"]), keypoints, pieces, occupancy=grid, mesh=(V, F), source=str(path))
+    return ObjectModel(truth.category, keypoints, pieces, occupancy=grid, mesh=(V, F), source=str(truth.path))
