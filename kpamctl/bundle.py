@@ -23,6 +23,13 @@ replayed by its iteration count), and compares the trajectory to 1e-9 (times, jo
 grasp). Perception is rerun from the bundled frame and compared, but planning uses the recorded
 outputs: CPU inference is not bit-exact from run to run (keypoints differ at the µm level).
 Never reads ground truth.
+
+A bundle is a file people send each other, so :func:`read_bundle` trusts nothing in it: the
+manifest is read first and checked field by field, only the members it lists are inflated (each
+and all together within the limits of :mod:`kpamctl.limits`), every member name must be a safe
+relative path, and the members replay parses are checked as ``plan`` writes them; anything else
+is an input error (exit 3) before a byte is written. Replay writes only inside its temporary
+folder, each target resolved there again.
 """
 
 from __future__ import annotations
@@ -34,9 +41,14 @@ import json
 import math
 import os
 import platform
+import re
+import struct
 import sys
 import tempfile
 import zipfile
+import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -44,8 +56,12 @@ from typing import Any
 import numpy as np
 
 from kpamctl import __version__
-from kpamctl.errors import InputError, PreflightError
+from kpamctl.errors import FrameError, GeometryError, InputError, PreflightError, SpecError
 from kpamctl.fileio import write_atomic
+from kpamctl.limits import (MAX_BUNDLE_MANIFEST_BYTES, MAX_BUNDLE_MEMBER_BYTES, MAX_BUNDLE_MEMBERS, MAX_BUNDLE_TOTAL_BYTES,
+                            MAX_COORDINATE_M, MAX_GRID_VOXELS, MAX_KNOTS, MAX_OBJECT_GRASPS, MAX_OBJECT_PIECES,
+                            VOXEL_SIZE_RANGE_M)
+from kpamctl.spec.yamldoc import PathKey, format_path
 
 BUNDLE_FORMAT = "kpam-bundle-1"
 IDENTICAL_TOL = 1e-9
@@ -87,29 +103,154 @@ def object_to_npz(obj) -> bytes:
     return buf.getvalue()
 
 
-def object_from_npz(data: bytes):
-    """The object model back from :func:`object_to_npz`'s bytes."""
-    from kpamctl.geometry.convex import ConvexPiece
-    from kpamctl.geometry.voxels import OccupancyGrid
-    from kpamctl.object_model import ObjectModel
+def _npy_array(raw: bytes, display: str) -> np.ndarray:
+    """An ``.npy`` array from its bytes, refused (InputError naming ``display``) unless it is a
+    plain numeric or text array whose header's shape fits in the bytes it comes with (a lying
+    header would allocate whatever it declares before a byte is read)."""
+    fp = io.BytesIO(raw)
+    try:
+        version = np.lib.format.read_magic(fp)
+        if version not in ((1, 0), (2, 0)):
+            raise InputError(f"{display}: .npy format version {version[0]}.{version[1]}; numpy writes 1.0 or 2.0")
+        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        shape, _, dtype = read_header(fp)
+    except (ValueError, OSError, SyntaxError, TypeError) as exc:
+        raise InputError(f"{display}: not a readable .npy array ({exc})") from None
+    if dtype.hasobject or dtype.kind not in "biufU":
+        raise InputError(f"{display}: arrays of dtype {dtype} are not read (numbers, booleans or text only)")
+    declared = math.prod(shape) * dtype.itemsize
+    if declared > len(raw) - fp.tell():
+        raise InputError(f"{display}: its header declares shape {tuple(shape)} ({declared} bytes) but it holds "
+                         f"{len(raw) - fp.tell()} bytes of data")
+    fp.seek(0)
+    try:
+        return np.load(fp, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InputError(f"{display}: not a readable .npy array ({exc})") from None
 
-    with np.load(io.BytesIO(data), allow_pickle=False) as f:
-        a = {k: f[k] for k in f.files}
-    names = [str(n) for n in a["keypoint_names"]]
-    kp = {n: a["keypoints"][i].copy() for i, n in enumerate(names)}
-    conf = {n: float(c) for n, c in zip(names, a["confidence"]) if np.isfinite(c)}
-    err = {n: float(e) for n, e in zip(names, a["expected_error"]) if np.isfinite(e)}
-    pieces, start = [], 0
-    for count, name in zip(a["piece_counts"], a["piece_names"]):
-        pieces.append(ConvexPiece(a["piece_vertices"][start:start + int(count)].copy(), name=str(name)))
-        start += int(count)
-    grids = {key: OccupancyGrid(a[key], a[f"{key}_origin"], float(a[f"{key}_voxel_size"])) if key in a else None
-             for key in ("occupancy", "envelope")}
-    mesh = (a["mesh_vertices"], a["mesh_triangles"]) if "mesh_vertices" in a else None
-    return ObjectModel(str(a["category"]), kp, pieces, conf, [g for g in a["grasps"]], grids["occupancy"], mesh,
-                       str(a["source"]), expected_error=err, envelope=grids["envelope"],
-                       shape_confidence=float(a["shape_confidence"]) if "shape_confidence" in a else None,
-                       sole_top_z=float(a["sole_top_z"]) if "sole_top_z" in a else None)
+
+def _npz_arrays(data: bytes, display: str) -> dict[str, np.ndarray]:
+    """The arrays of an ``.npz`` archive's bytes, each read by :func:`_npy_array`, the archive
+    bounded like a bundle (MAX_BUNDLE_MEMBERS arrays, MAX_BUNDLE_MEMBER_BYTES inflated in all)."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            infos = z.infolist()
+            if len(infos) > MAX_BUNDLE_MEMBERS:
+                raise InputError(f"{display}: {len(infos)} arrays, more than the {MAX_BUNDLE_MEMBERS} an archive may hold")
+            declared = sum(info.file_size for info in infos)
+            if declared > MAX_BUNDLE_MEMBER_BYTES:
+                raise InputError(f"{display}: its arrays inflate to {declared} bytes, more than the "
+                                 f"{_mib(MAX_BUNDLE_MEMBER_BYTES)} a bundle member may hold")
+            raw = {info.filename: _read_member(display, z, info, MAX_BUNDLE_MEMBER_BYTES) for info in infos}
+    except _ZIP_ERRORS as exc:
+        raise InputError(f"{display}: not a readable .npz archive ({exc})") from None
+    return {name.removesuffix(".npy"): _npy_array(b, f"{display}: array '{name.removesuffix('.npy')}'") for name, b in raw.items()}
+
+
+def _array(a: dict[str, np.ndarray], key: str, display: str, shape: tuple[int | None, ...], kinds: str,
+           *, finite: bool = False, coordinates: bool = False) -> np.ndarray:
+    """``a[key]`` checked: present, at most MAX_GRID_VOXELS values (as in an object file), of
+    ``shape`` (None: any length), dtype kind in ``kinds`` (an empty array may be of any kind),
+    ``finite`` values, ``coordinates`` within MAX_COORDINATE_M (metres) in magnitude. InputError
+    naming ``display`` and the array otherwise."""
+    if key not in a:
+        raise InputError(f"{display}: array '{key}' is missing")
+    x = a[key]
+    if x.size > MAX_GRID_VOXELS:
+        raise InputError(f"{display}: array '{key}' has {x.size} values (shape {x.shape}), more than the "
+                         f"{MAX_GRID_VOXELS} an array of an object model may have")
+    if x.ndim != len(shape) or any(want is not None and got != want for got, want in zip(x.shape, shape)):
+        want_text = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise InputError(f"{display}: array '{key}' has shape {x.shape}, expected {want_text}")
+    if x.size and x.dtype.kind not in kinds:
+        raise InputError(f"{display}: array '{key}' has dtype {x.dtype}, expected {_KIND_WORDS[kinds]}")
+    if (finite or coordinates) and x.size and not np.isfinite(x).all():
+        raise InputError(f"{display}: array '{key}' has values that are not finite")
+    if coordinates and x.size and np.abs(x).max() > MAX_COORDINATE_M:
+        raise InputError(f"{display}: array '{key}' has a coordinate of {np.abs(x).max():.3g} m, more than the "
+                         f"{MAX_COORDINATE_M:g} m any position may be from the world origin")
+    return x
+
+
+_KIND_WORDS = {"U": "text", "f": "floats", "fiu": "numbers", "iu": "integers", "biu": "booleans or 0/1 integers"}
+"""What each set of numpy dtype kinds :func:`_array` takes is called in its messages."""
+
+
+def _grid_from(a: dict[str, np.ndarray], key: str, display: str):
+    """The OccupancyGrid stored under ``key`` (with ``key_origin`` and ``key_voxel_size``, its edge
+    within VOXEL_SIZE_RANGE_M), at most MAX_GRID_VOXELS cells; None when the archive has none."""
+    from kpamctl.geometry.voxels import OccupancyGrid
+
+    if key not in a:
+        return None
+    occ = _array(a, key, display, (None, None, None), "biu")
+    origin = _array(a, f"{key}_origin", display, (3,), "fiu", coordinates=True)
+    size = float(_array(a, f"{key}_voxel_size", display, (), "fiu", finite=True))
+    low, high = VOXEL_SIZE_RANGE_M
+    if not low <= size <= high:
+        raise InputError(f"{display}: array '{key}_voxel_size' is {size:g} m; a voxel edge is {low:g} to {high:g} m")
+    return OccupancyGrid(occ, origin.astype(float), size)
+
+
+def _mesh_from(a: dict[str, np.ndarray], display: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """The (vertices, triangles) mesh, triangles indexing the vertices; None when there is none."""
+    if "mesh_vertices" not in a and "mesh_triangles" not in a:
+        return None
+    vertices = _array(a, "mesh_vertices", display, (None, 3), "fiu", coordinates=True)
+    triangles = _array(a, "mesh_triangles", display, (None, 3), "iu")
+    if triangles.size and (triangles.min() < 0 or triangles.max() >= len(vertices)):
+        raise InputError(f"{display}: array 'mesh_triangles' indexes vertices outside 0…{len(vertices) - 1}")
+    return vertices, triangles
+
+
+def _pieces_from(a: dict[str, np.ndarray], display: str) -> list:
+    """The convex pieces (at most MAX_OBJECT_PIECES): ``piece_counts`` consecutive rows of
+    ``piece_vertices`` each."""
+    from kpamctl.geometry.convex import ConvexPiece
+
+    counts = _array(a, "piece_counts", display, (None,), "iu")
+    if len(counts) > MAX_OBJECT_PIECES:
+        raise InputError(f"{display}: array 'piece_counts' has {len(counts)} pieces, more than the {MAX_OBJECT_PIECES} "
+                         "an object model may have")
+    names = _array(a, "piece_names", display, (len(counts),), "U")
+    vertices = _array(a, "piece_vertices", display, (None, 3), "fiu", coordinates=True)
+    if counts.size and (counts.min() < 0 or int(counts.sum()) != len(vertices)):
+        raise InputError(f"{display}: array 'piece_counts' does not split the {len(vertices)} rows of 'piece_vertices'")
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+    return [ConvexPiece(vertices[starts[i]:starts[i + 1]].astype(float), name=str(name)) for i, name in enumerate(names)]
+
+
+def object_from_npz(data: bytes, display: str = "perception/object.npz"):
+    """The object model back from :func:`object_to_npz`'s bytes. InputError (exit 3) naming
+    ``display`` and the array when the bytes are not such a model: a missing array, a wrong shape
+    or dtype, values that are not finite, positions past MAX_COORDINATE_M (m), or past the limits
+    of an object file (MAX_GRID_VOXELS, MAX_OBJECT_PIECES, MAX_OBJECT_GRASPS, VOXEL_SIZE_RANGE_M)."""
+    from kpamctl.object_model import ObjectModel, _check_keypoints
+
+    a = _npz_arrays(data, display)
+    category = str(_array(a, "category", display, (), "U"))
+    names = [str(n) for n in _array(a, "keypoint_names", display, (None,), "U")]
+    n = len(names)
+    kp = _check_keypoints(Path(display), category, names, _array(a, "keypoints", display, (n, 3), "fiu", coordinates=True).astype(float))
+    conf, err = (_array(a, key, display, (n,), "f") for key in ("confidence", "expected_error"))
+    if np.isinf(conf).any() or np.isinf(err).any():
+        raise InputError(f"{display}: arrays 'confidence' and 'expected_error' hold finite values or NaN (none)")
+    grasps = _array(a, "grasps", display, (None, 4, 4), "fiu", finite=True)
+    if len(grasps) > MAX_OBJECT_GRASPS:
+        raise InputError(f"{display}: array 'grasps' has {len(grasps)} grasps, more than the {MAX_OBJECT_GRASPS} an object may list")
+    if grasps.size and np.abs(grasps[:, :3, 3]).max() > MAX_COORDINATE_M:
+        raise InputError(f"{display}: array 'grasps' places a grasp more than {MAX_COORDINATE_M:g} m away")
+    optional = {key: float(_array(a, key, display, (), "fiu", finite=True)) if key in a else None
+                for key in ("shape_confidence", "sole_top_z")}
+    try:
+        return ObjectModel(category, kp, _pieces_from(a, display), {k: float(c) for k, c in zip(names, conf) if np.isfinite(c)},
+                           [g.astype(float) for g in grasps], _grid_from(a, "occupancy", display), _mesh_from(a, display),
+                           str(_array(a, "source", display, (), "U")),
+                           expected_error={k: float(e) for k, e in zip(names, err) if np.isfinite(e)},
+                           envelope=_grid_from(a, "envelope", display), shape_confidence=optional["shape_confidence"],
+                           sole_top_z=optional["sole_top_z"])
+    except GeometryError as exc:
+        raise InputError(f"{display}: {exc}") from None
 
 
 # ------------------------------------------------------------------------------ writing
@@ -241,6 +382,10 @@ def write_bundle(path: str | Path, run: RunRecord) -> dict[str, Any]:
             from kpamctl.plan.trajectory import Trajectory
 
             files["result/trajectory.json"] = _json(Trajectory.to_dict(run.result.trajectory))
+    for name in files:
+        reason = unsafe_name_reason(name)
+        if reason is not None:
+            raise InputError(f"{path}: cannot put {name!r} into a bundle: not a safe relative path ({reason})")
     manifest = {
         "format": BUNDLE_FORMAT,
         "versions": versions(),
@@ -272,45 +417,345 @@ def _weights(category: str) -> dict[str, str]:
     return {p.name: _sha(p.read_bytes()) for p in sorted(Path(PACKAGE_WEIGHTS).glob(f"{category}_*.pt"))}
 
 
-# ------------------------------------------------------------------------------ reading and replay
+# ------------------------------------------------------------------------------ reading: archive and members
+
+MANIFEST = "manifest.json"
+OBJECT_MEMBER, SEED_MEMBER = "perception/object.npz", "seeds/seed.npy"
+TRAJECTORY_MEMBER, REPORT_MEMBER = "result/trajectory.json", "result/report.json"
+SCENE_MEMBER, PROFILE_MEMBER = "resolved/scene.json", "resolved/solver_profile.json"
+FRAME_TARGET = "input/frame.npz"
+"""Where replay writes the bundled frame in its temporary folder, whatever the manifest calls it."""
+INPUT_KEYS = ("frame", "object")
+"""What ``inputs`` in a manifest may name: the RGBD frame (``plan --rgbd``) or the object file."""
+
+_ZIP_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, zlib.error, struct.error,
+               ValueError, NotImplementedError, RuntimeError)
+"""What :mod:`zipfile` raises on a damaged archive (bad CRC, truncated or inconsistent headers,
+undecodable names, unsupported features)."""
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+_DRIVE = re.compile(r"[A-Za-z]:")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+
+
+def _mib(n: int) -> str:
+    """A byte count as MiB for messages."""
+    return f"{n / (1 << 20):g} MiB"
+
+
+def unsafe_name_reason(name: str) -> str | None:
+    """Why ``name`` is not a safe relative POSIX path for a bundle member (None when it is): an
+    absolute path, a drive letter, a backslash, a control character, or a '..', '.' or empty
+    component."""
+    parts = name.split("/")
+    for reason, bad in (("an absolute path", name.startswith("/")), ("a drive letter", bool(_DRIVE.match(name))),
+                        ("a backslash", "\\" in name), ("a control character", bool(_CONTROL.search(name))),
+                        ("a '..' component", ".." in parts), ("an empty or '.' component", "" in parts or "." in parts)):
+        if bad:
+            return reason
+    return None
+
+
+def _check_name(where: str, name: str) -> None:
+    """InputError naming the member unless ``name`` is a safe relative path (:func:`unsafe_name_reason`)."""
+    reason = unsafe_name_reason(name)
+    if reason is not None:
+        raise InputError(f"{where}: member {name!r} is not a safe relative path inside the bundle ({reason}); "
+                         "the bundle is refused")
+
+
+def _archive_members(path: Path, z: zipfile.ZipFile) -> dict[str, zipfile.ZipInfo]:
+    """Every member of the archive by name, after the checks on all of them: at most
+    MAX_BUNDLE_MEMBERS, each name safe (:func:`unsafe_name_reason`; a folder entry's trailing '/'
+    aside), none twice."""
+    infos = z.infolist()
+    if len(infos) > MAX_BUNDLE_MEMBERS:
+        raise InputError(f"{path}: {len(infos)} members, more than the {MAX_BUNDLE_MEMBERS} a bundle may hold")
+    members: dict[str, zipfile.ZipInfo] = {}
+    for info in infos:
+        _check_name(str(path), info.filename.removesuffix("/") if info.is_dir() else info.filename)
+        if info.filename in members:
+            raise InputError(f"{path}: member {info.filename!r} appears twice in the archive; the bundle is refused")
+        members[info.filename] = info
+    return members
+
+
+def _too_big(where: str, name: str, size: int, limit: int, what: str) -> InputError:
+    return InputError(f"{where}: {name} inflates to {size} bytes, more than the {_mib(limit)} {what}")
+
+
+def _read_member(where: str, z: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int, what: str = "a bundle member may hold") -> bytes:
+    """A member's bytes, inflated to at most ``limit`` bytes: its declared size is checked first,
+    and the read stops past the limit whatever the header says. Only stored or deflated members."""
+    name = info.filename
+    if info.flag_bits & 0x1:
+        raise InputError(f"{where}: {name} is encrypted; bundle members are not")
+    if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+        raise InputError(f"{where}: {name} uses zip compression method {info.compress_type}; bundle members are stored or deflated")
+    if info.file_size > limit:
+        raise _too_big(where, name, info.file_size, limit, what)
+    with z.open(info) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise _too_big(where, name, len(data), limit, what)
+    return data
+
+
+def _read_listed(path: Path, z: zipfile.ZipFile, members: dict[str, zipfile.ZipInfo], listed: dict[str, str]) -> dict[str, bytes]:
+    """The members the manifest lists (name → sha256), each checked against its sha256; their
+    declared sizes together at most MAX_BUNDLE_TOTAL_BYTES before any is inflated."""
+    for name in listed:
+        if name not in members:
+            raise InputError(f"{path}: {name} is listed in the manifest but missing")
+    declared = sum(members[name].file_size for name in listed)
+    if declared > MAX_BUNDLE_TOTAL_BYTES:
+        raise InputError(f"{path}: the members the manifest lists inflate to {declared} bytes, more than the "
+                         f"{_mib(MAX_BUNDLE_TOTAL_BYTES)} a bundle may hold in all")
+    files: dict[str, bytes] = {}
+    for name, sha in listed.items():
+        files[name] = _read_member(str(path), z, members[name], MAX_BUNDLE_MEMBER_BYTES)
+        if _sha(files[name]) != sha:
+            raise InputError(f"{path}: {name} does not match its sha256 in the manifest (the bundle was altered)")
+    return files
+
+
+# ------------------------------------------------------------------------------ reading: the manifest
+
+_TYPE_WORDS = {dict: "an object", list: "a list", str: "a string", int: "an integer", bool: "true or false"}
+
+
+def _json_word(value: Any) -> str:
+    """What a JSON value is, for messages."""
+    if value is None:
+        return "null"
+    for kind, word in ((bool, "true or false"), (int, "an integer"), (float, "a number"), (str, "a string"),
+                       (list, "a list"), (dict, "an object")):
+        if isinstance(value, kind):
+            return word
+    return type(value).__name__
+
+
+def _manifest_error(path: Path, where: PathKey, message: str) -> InputError:
+    return InputError(f"{path}!{MANIFEST}: {format_path(where)}: {message}")
+
+
+def _field(path: Path, data: dict[str, Any], where: PathKey, kind: type, *, required: bool = True) -> Any:
+    """``data[where[-1]]`` (``where``: its place in the manifest), of type ``kind`` (an integer is
+    never a boolean); None when absent and not ``required``. InputError naming the field otherwise."""
+    key = where[-1]
+    if key not in data:
+        if required:
+            raise _manifest_error(path, where, "is missing")
+        return None
+    value = data[key]
+    if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+        raise _manifest_error(path, where, f"must be {_TYPE_WORDS[kind]}, got {_json_word(value)}")
+    return value
+
+
+def _count(path: Path, data: dict[str, Any], where: PathKey) -> int:
+    """A required non-negative integer field."""
+    value = _field(path, data, where, int)
+    if value < 0:
+        raise _manifest_error(path, where, f"must be 0 or more, got {value}")
+    return value
+
+
+def _member_field(path: Path, data: dict[str, Any], where: PathKey, files: dict[str, str], prefix: str = "") -> str:
+    """A field that names a member: a string naming a member ``files`` lists (under ``prefix``)."""
+    name = _field(path, data, where, str)
+    if name not in files or not name.startswith(prefix):
+        under = f" under {prefix}" if prefix else ""
+        raise _manifest_error(path, where, f"names {name!r}, which is not a member listed in $.files{under}")
+    return name
+
+
+def _check_files(path: Path, m: dict[str, Any]) -> dict[str, str]:
+    """``files``: safe member names, none the manifest and none inside another, each with a sha256."""
+    files = _field(path, m, ("files",), dict)
+    for name, sha in files.items():
+        _check_name(f"{path}!{MANIFEST}: $.files", name)
+        if name == MANIFEST:
+            raise _manifest_error(path, ("files",), f"lists {MANIFEST} itself")
+        if not isinstance(sha, str) or not _SHA256.fullmatch(sha):
+            raise _manifest_error(path, ("files", name), "must be a sha256 (64 lowercase hex digits)")
+    folders = {name.rsplit("/", i)[0] for name in files for i in range(1, name.count("/") + 1)}
+    for name in files:
+        if name in folders:
+            raise _manifest_error(path, ("files",), f"lists {name!r} both as a file and as a folder of other members")
+    return files
+
+
+def _check_result(path: Path, m: dict[str, Any], files: dict[str, str]) -> None:
+    """``result``: its status, and for a pre-flight failure the error, else the restart, the
+    attempts (PlanControl) and the members a found or failed plan leaves."""
+    result = _field(path, m, ("result",), dict)
+    status = _field(path, result, ("result", "status"), str)
+    if status == "preflight_failed":
+        error = _field(path, result, ("result", "error"), dict)
+        for key, kind in (("check", str), ("message", str), ("details", dict)):
+            _field(path, error, ("result", "error", key), kind)
+        return
+    _count(path, result, ("result", "restart"))
+    control = _field(path, result, ("result", "control"), dict)
+    _count(path, control, ("result", "control", "grasps_tried"))
+    for i, attempt in enumerate(_field(path, control, ("result", "control", "attempts"), list)):
+        where: PathKey = ("result", "control", "attempts", i)
+        if not isinstance(attempt, dict):
+            raise _manifest_error(path, where, f"must be an object, got {_json_word(attempt)}")
+        for key in ("grasp", "iterations"):
+            _count(path, attempt, (*where, key))
+        _field(path, attempt, (*where, "route"), str)
+        _field(path, attempt, (*where, "feasible"), bool)
+    for name in (OBJECT_MEMBER, REPORT_MEMBER):
+        if name not in files:
+            raise _manifest_error(path, ("files",), f"lists no {name}, which a bundle of a '{status}' plan holds")
+
+
+def _check_manifest(path: Path, m: Any) -> dict[str, Any]:
+    """The manifest, checked: an object of the format this kpamctl reads, the right types in every
+    field replay uses, every member name safe, and every field that names a member naming one
+    ``files`` lists. InputError naming the field otherwise."""
+    if not isinstance(m, dict):
+        raise _manifest_error(path, (), f"must be an object, got {_json_word(m)}")
+    if m.get("format") != BUNDLE_FORMAT:
+        raise InputError(f"{path}: bundle format {m.get('format')!r}, this kpamctl reads {BUNDLE_FORMAT!r}")
+    files = _check_files(path, m)
+    _member_field(path, m, ("spec",), files, prefix="spec/")
+    inputs = _field(path, m, ("inputs",), dict)
+    for key in inputs:
+        if key not in INPUT_KEYS:
+            raise _manifest_error(path, ("inputs", key), f"is not an input a bundle records ({', '.join(INPUT_KEYS)})")
+        _member_field(path, inputs, ("inputs", key), files, prefix="input/")
+    robot = _field(path, m, ("robot",), dict)
+    _field(path, robot, ("robot", "urdf_sha256"), str)
+    for key, kind in (("versions", dict), ("weights", dict), ("command", dict), ("spec_source", str), ("restarts", int), ("workers", int)):
+        _field(path, m, (key,), kind, required=False)
+    if m.get("seed_file") is not None:
+        _field(path, m, ("seed_file",), str)
+    for name in (SCENE_MEMBER, PROFILE_MEMBER):
+        if name not in files:
+            raise _manifest_error(path, ("files",), f"lists no {name}, which every bundle holds")
+    _check_result(path, m, files)
+    return m
+
+
+def _read_manifest(path: Path, z: zipfile.ZipFile, members: dict[str, zipfile.ZipInfo]) -> dict[str, Any]:
+    """manifest.json, read (at most MAX_BUNDLE_MANIFEST_BYTES), parsed and checked."""
+    if MANIFEST not in members:
+        raise InputError(f"{path}: no {MANIFEST}; not a kpamctl bundle")
+    raw = _read_member(str(path), z, members[MANIFEST], MAX_BUNDLE_MANIFEST_BYTES, "a bundle manifest may hold")
+    try:
+        manifest = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise InputError(f"{path}: {MANIFEST} is not valid JSON ({exc})") from None
+    return _check_manifest(path, manifest)
+
+
+# ------------------------------------------------------------------------------ reading: contents
+
+
+def _number(value: Any) -> bool:
+    """Whether a JSON value is a finite number (not a boolean)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and abs(value) <= sys.float_info.max
+
+
+def _json_member(path: Path, files: dict[str, bytes], name: str) -> dict[str, Any]:
+    """A JSON member that must be an object."""
+    display = f"{path}!{name}"
+    try:
+        data = json.loads(files[name].decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise InputError(f"{display}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{display}: $: must be an object, got {_json_word(data)}")
+    return data
+
+
+def _recorded_trajectory(path: Path, files: dict[str, bytes]) -> dict[str, Any]:
+    """result/trajectory.json, checked in what replay compares: at most MAX_KNOTS knots, each with
+    a finite ``t`` (s), ``q`` (rad; the same count in every knot), ``gripper`` (m) and a ``phase``;
+    a finite 4×4 ``grasp.T_ee_object`` when there is one."""
+    data = _json_member(path, files, TRAJECTORY_MEMBER)
+    display = f"{path}!{TRAJECTORY_MEMBER}"
+    knots = data.get("knots")
+    if not isinstance(knots, list) or not 1 <= len(knots) <= MAX_KNOTS:
+        raise InputError(f"{display}: $.knots: must be a list of 1 to {MAX_KNOTS} knots")
+    width = None
+    for i, k in enumerate(knots):
+        q = k.get("q") if isinstance(k, dict) else None
+        ok = (isinstance(k, dict) and _number(k.get("t")) and _number(k.get("gripper")) and isinstance(k.get("phase"), str)
+              and isinstance(q, list) and all(_number(v) for v in q) and len(q) == (width if width is not None else len(q)))
+        if not ok:
+            raise InputError(f"{display}: $.knots[{i}]: must hold finite t, gripper and q (as many as the other knots) and a phase")
+        width = len(q)
+    if "grasp" in data:
+        T = data["grasp"].get("T_ee_object") if isinstance(data["grasp"], dict) else None
+        if not (isinstance(T, list) and len(T) == 4 and all(isinstance(r, list) and len(r) == 4 and all(_number(v) for v in r) for r in T)):
+            raise InputError(f"{display}: $.grasp.T_ee_object: must be a 4×4 list of finite numbers")
+    return data
+
+
+def _seed_rows(path: Path, files: dict[str, bytes]) -> np.ndarray:
+    """seeds/seed.npy: 2 to MAX_KNOTS finite joint rows (rad)."""
+    display = f"{path}!{SEED_MEMBER}"
+    seed = _npy_array(files[SEED_MEMBER], display)
+    if seed.ndim != 2 or not 2 <= len(seed) <= MAX_KNOTS or seed.dtype.kind not in "fiu" or not np.isfinite(seed).all():
+        raise InputError(f"{display}: must be 2 to {MAX_KNOTS} rows of finite joint positions, got shape {seed.shape} "
+                         f"of {seed.dtype}")
+    return seed.astype(float)
 
 
 @dataclass
 class Bundle:
-    """An opened bundle: its manifest and its files (name → bytes)."""
+    """An opened bundle: its manifest, its listed files (name → bytes) and what replay reads of
+    them, already checked."""
 
     path: Path
     manifest: dict[str, Any]
     files: dict[str, bytes]
+    unlisted: list[str] = field(default_factory=list)
+    """Members the manifest does not list: never inflated, never used."""
+    obj: Any | None = None
+    """The ObjectModel of perception/object.npz (None without one)."""
+    seed: np.ndarray | None = None
+    """The rows of seeds/seed.npy (rad; None without one)."""
+    trajectory: dict[str, Any] | None = None
+    """result/trajectory.json (None without one)."""
+    report: dict[str, Any] | None = None
+    """result/report.json (None without one)."""
 
     def json(self, name: str) -> Any:
         return json.loads(self.files[name].decode("utf-8"))
 
 
 def read_bundle(path: str | Path) -> Bundle:
-    """Open and verify a bundle (format, every file's sha256); InputError (exit 3) otherwise."""
+    """Open and verify a bundle; InputError (exit 3) naming the member, the field or the limit
+    otherwise. Nothing is written anywhere.
+
+    manifest.json is read first (at most MAX_BUNDLE_MANIFEST_BYTES) and checked
+    (:func:`_check_manifest`); then only the members it lists are inflated, each at most
+    MAX_BUNDLE_MEMBER_BYTES and together MAX_BUNDLE_TOTAL_BYTES, and checked against their sha256;
+    the archive has at most MAX_BUNDLE_MEMBERS members, every name safe. Last, the members replay
+    reads (object model, seed, recorded trajectory and report) are parsed and checked."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: bundle not found")
     try:
         with zipfile.ZipFile(path) as z:
-            files = {n: z.read(n) for n in z.namelist() if not n.endswith("/")}
-    except (zipfile.BadZipFile, OSError) as exc:
+            members = _archive_members(path, z)
+            manifest = _read_manifest(path, z, members)
+            files = _read_listed(path, z, members, manifest["files"])
+    except _ZIP_ERRORS as exc:
         raise InputError(f"{path}: not a readable .kpam.zip bundle ({exc})") from None
-    if "manifest.json" not in files:
-        raise InputError(f"{path}: no manifest.json; not a kpamctl bundle")
-    try:
-        manifest = json.loads(files.pop("manifest.json").decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: manifest.json is not valid JSON ({exc})") from None
-    if manifest.get("format") != BUNDLE_FORMAT:
-        raise InputError(f"{path}: bundle format {manifest.get('format')!r}, this kpamctl reads {BUNDLE_FORMAT!r}")
-    for name, sha in manifest.get("files", {}).items():
-        if name not in files:
-            raise InputError(f"{path}: {name} is listed in the manifest but missing")
-        if _sha(files[name]) != sha:
-            raise InputError(f"{path}: {name} does not match its sha256 in the manifest (the bundle was altered)")
-    return Bundle(path, manifest, files)
+    unlisted = sorted(n for n, info in members.items() if n != MANIFEST and n not in files and not info.is_dir())
+    return Bundle(path, manifest, files, unlisted,
+                  obj=object_from_npz(files[OBJECT_MEMBER], f"{path}!{OBJECT_MEMBER}") if OBJECT_MEMBER in files else None,
+                  seed=_seed_rows(path, files) if SEED_MEMBER in files else None,
+                  trajectory=_recorded_trajectory(path, files) if TRAJECTORY_MEMBER in files else None,
+                  report=_json_member(path, files, REPORT_MEMBER) if REPORT_MEMBER in files else None)
+
+
+# ------------------------------------------------------------------------------ replay
 
 
 @dataclass
@@ -331,15 +776,54 @@ class ReplayReport:
                 "max_difference": self.max_difference, "perception": self.perception, "notes": self.notes}
 
 
+def _target(bundle: Bundle, folder: Path, relative: str, member: str) -> Path:
+    """``folder/relative``, resolved; InputError naming ``member`` unless it lies inside ``folder``."""
+    root = folder.resolve()
+    target = (root / relative).resolve()
+    if target == root or not target.is_relative_to(root):
+        raise InputError(f"{bundle.path}: member {member!r} would be written outside the replay folder; the bundle is refused")
+    return target
+
+
+def _write_member(bundle: Bundle, folder: Path, relative: str, member: str) -> Path:
+    """Write the bytes of ``member`` to ``folder/relative`` (inside ``folder``, see :func:`_target`)."""
+    target = _target(bundle, folder, relative, member)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(bundle.files[member])
+    except OSError as exc:
+        raise InputError(f"{bundle.path}: cannot extract {member} ({exc.strerror or exc})") from None
+    return target
+
+
 def _extract_spec(bundle: Bundle, folder: Path) -> Path:
-    for name, data in bundle.files.items():
-        if name.startswith("spec/"):
-            target = folder / name
-            if not target.resolve().is_relative_to(folder.resolve()):
-                raise InputError(f"{bundle.path}: {name} points outside the bundle")
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(data)
-    return folder / bundle.manifest["spec"]
+    """Write every spec/ member under ``folder`` at its own name; the path of the spec itself."""
+    names = [name for name in bundle.files if name.startswith("spec/")]
+    targets = [_target(bundle, folder, name, name) for name in names]  # every target checked before any write
+    for name in names:
+        _write_member(bundle, folder, name, name)
+    return targets[names.index(bundle.manifest["spec"])]
+
+
+@contextmanager
+def _named_in_bundle(bundle: Bundle, folder: Path) -> Iterator[None]:
+    """Input errors raised on the files extracted to ``folder`` name them inside the bundle
+    (``BUNDLE!spec/x.yaml``) rather than by their temporary path."""
+    prefixes = sorted({f"{folder}{os.sep}", f"{folder.resolve()}{os.sep}"}, key=len, reverse=True)
+
+    def named(text: str) -> str:
+        for prefix in prefixes:
+            text = text.replace(prefix, f"{bundle.path}!")
+        return text
+
+    try:
+        yield
+    except SpecError as exc:
+        raise SpecError([dataclasses.replace(d, file=named(d.file), message=named(d.message)) for d in exc.diagnostics]) from None
+    except InputError as exc:
+        if type(exc) not in (InputError, FrameError, GeometryError):
+            raise
+        raise type(exc)(named(str(exc))) from None
 
 
 def _compare_installation(bundle: Bundle, task, notes: list[str]) -> None:
@@ -350,9 +834,9 @@ def _compare_installation(bundle: Bundle, task, notes: list[str]) -> None:
         notes.append("versions differ from the recorded run: " + ", ".join(changed))
     if _sha(Path(task.robot.urdf).read_bytes()) != m["robot"]["urdf_sha256"]:
         notes.append(f"the robot model {task.robot.name} differs from the one recorded (resolved/robot.urdf)")
-    if _json(resolved_scene(task)) != bundle.files["resolved/scene.json"]:
+    if _json(resolved_scene(task)) != bundle.files[SCENE_MEMBER]:
         notes.append("the scene resolves differently from the recorded one (resolved/scene.json)")
-    if _json(task.profile) != bundle.files["resolved/solver_profile.json"]:
+    if _json(task.profile) != bundle.files[PROFILE_MEMBER]:
         notes.append("the solver profile differs from the recorded one (resolved/solver_profile.json)")
     if m.get("weights") and m["weights"] != _weights(task.category):
         notes.append("the perception weights differ from the recorded ones")
@@ -363,9 +847,7 @@ def _rerun_perception(bundle: Bundle, task, obj, folder: Path) -> dict[str, Any]
     from kpamctl.object_model import from_perception
     from kpamctl.perception.perceive import perceive
 
-    frame = folder / bundle.manifest["inputs"]["frame"]
-    frame.parent.mkdir(parents=True, exist_ok=True)
-    frame.write_bytes(bundle.files[bundle.manifest["inputs"]["frame"]])
+    frame = _write_member(bundle, folder, FRAME_TARGET, bundle.manifest["inputs"]["frame"])
     again = from_perception(perceive(frame, task.category, workspace=task.workspace), confidence=obj.shape_confidence)
     kp = max(float(np.linalg.norm(again.keypoints[n] - obj.keypoints[n])) for n in obj.keypoints)
     diff = {}
@@ -382,6 +864,8 @@ def _trajectory_difference(a, b: dict[str, Any]) -> dict[str, float]:
     ka, kb = a.knots, b["knots"]
     if len(ka) != len(kb) or [k.phase for k in ka] != [k["phase"] for k in kb]:
         return {"knots": math.inf}
+    if any(len(x.q) != len(y["q"]) for x, y in zip(ka, kb)):
+        return {"q": math.inf}
     out = {
         "t": max(abs(x.t - y["t"]) for x, y in zip(ka, kb)),
         "q": max(float(np.abs(np.asarray(x.q) - np.asarray(y["q"])).max()) for x, y in zip(ka, kb)),
@@ -392,9 +876,29 @@ def _trajectory_difference(a, b: dict[str, Any]) -> dict[str, float]:
     return out
 
 
+def _check_replayable(bundle: Bundle, task) -> None:
+    """What only the bundled spec can check: the seed has a value per joint of the robot, and no
+    attempt records more SQP iterations than the solver profile allows (a replay runs exactly
+    those)."""
+    from kpamctl.plan.planner import world_for
+
+    joints = world_for(task)[0].joint_names
+    if bundle.seed is not None and bundle.seed.shape[1] != len(joints):
+        raise InputError(f"{bundle.path}!{SEED_MEMBER}: rows of {bundle.seed.shape[1]} values; the robot "
+                         f"{task.robot.name} has {len(joints)} joints ({', '.join(joints)})")
+    limit = task.profile["sqp"]["max_iterations"]
+    for i, attempt in enumerate(bundle.manifest["result"].get("control", {}).get("attempts", [])):
+        if attempt["iterations"] > limit:
+            raise _manifest_error(bundle.path, ("result", "control", "attempts", i, "iterations"),
+                                  f"records {attempt['iterations']} SQP iterations, more than the solver profile's "
+                                  f"max_iterations ({limit})")
+
+
 def replay_bundle(path: str | Path, *, perception: bool = True) -> ReplayReport:
     """Rerun the bundled plan and compare (see the module docstring). ``perception``: also rerun
-    perception on a bundled frame and report whether it reproduces (planning never uses it)."""
+    perception on a bundled frame and report whether it reproduces (planning never uses it).
+    Files are written only inside a temporary folder (the spec's members at their names, the
+    frame as FRAME_TARGET), after :func:`read_bundle` has checked the bundle."""
     from kpamctl.plan.planner import plan
     from kpamctl.plan.seeds import PlanControl
     from kpamctl.spec.validate import load_task
@@ -403,36 +907,38 @@ def replay_bundle(path: str | Path, *, perception: bool = True) -> ReplayReport:
     m = bundle.manifest
     recorded = m["result"]
     notes: list[str] = []
+    if bundle.unlisted:
+        notes.append(f"{len(bundle.unlisted)} member(s) the manifest does not list were not read: "
+                     + ", ".join(bundle.unlisted[:5]) + (", …" if len(bundle.unlisted) > 5 else ""))
+    obj, seed = bundle.obj, bundle.seed
     with tempfile.TemporaryDirectory(prefix="kpam-replay-") as tmp:
         folder = Path(tmp)
-        task = load_task(_extract_spec(bundle, folder))
-        _compare_installation(bundle, task, notes)
-        obj = object_from_npz(bundle.files["perception/object.npz"]) if "perception/object.npz" in bundle.files else None
-        percept: dict[str, Any] = {}
-        if perception and obj is not None and "frame" in m["inputs"]:
-            percept = _rerun_perception(bundle, task, obj, folder)
-            if not percept["reproduced"]:
-                notes.append(f"perception reruns {percept['keypoints_max_m']:.2g} m off the recorded keypoints "
-                             f"(voxels differing: {percept['voxels_differing']}); planning used the recorded outputs")
-        seed = np.load(io.BytesIO(bundle.files["seeds/seed.npy"])) if "seeds/seed.npy" in bundle.files else None
-        if recorded["status"] == "preflight_failed":
-            return _replay_preflight(task, obj, seed, recorded, notes, percept)
-        if obj is None:
-            raise InputError(f"{bundle.path}: the bundle records a plan but holds no object model (perception/object.npz)")
-        profile = {**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": math.inf}}
-        clockless = dataclasses.replace(task, profile=profile)
-        control = PlanControl.replaying_from(recorded["control"])
-        result = plan(clockless, obj, seed_path=seed, restart=int(recorded.get("restart", 0)), control=control)
+        with _named_in_bundle(bundle, folder):
+            task = load_task(_extract_spec(bundle, folder))
+            _check_replayable(bundle, task)
+            _compare_installation(bundle, task, notes)
+            percept: dict[str, Any] = {}
+            if perception and obj is not None and "frame" in m["inputs"]:
+                percept = _rerun_perception(bundle, task, obj, folder)
+                if not percept["reproduced"]:
+                    notes.append(f"perception reruns {percept['keypoints_max_m']:.2g} m off the recorded keypoints "
+                                 f"(voxels differing: {percept['voxels_differing']}); planning used the recorded outputs")
+            if recorded["status"] == "preflight_failed":
+                return _replay_preflight(task, obj, seed, recorded, notes, percept)
+            profile = {**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": math.inf}}
+            clockless = dataclasses.replace(task, profile=profile)
+            control = PlanControl.replaying_from(recorded["control"])
+            result = plan(clockless, obj, seed_path=seed, restart=recorded["restart"], control=control)
     status = result.report.status
     diff: dict[str, float] = {}
     identical = status == recorded["status"]
-    if result.trajectory is not None and "result/trajectory.json" in bundle.files:
-        diff = _trajectory_difference(result.trajectory, bundle.json("result/trajectory.json"))
+    if result.trajectory is not None and bundle.trajectory is not None:
+        diff = _trajectory_difference(result.trajectory, bundle.trajectory)
         identical = identical and all(v <= IDENTICAL_TOL for v in diff.values())
-    elif result.trajectory is not None or "result/trajectory.json" in bundle.files:
+    elif result.trajectory is not None or bundle.trajectory is not None:
         identical = False
     else:
-        before = bundle.json("result/report.json")
+        before = bundle.report
         same = before.get("violated") == result.report.violated and before.get("control") == result.report.to_dict()["control"]
         identical = identical and same
         if not same:

@@ -34,12 +34,32 @@ MAX_BUNDLE_MANIFEST_BYTES = 4 << 20
 MAX_BUNDLE_MEMBERS members takes about 1 MB)."""
 
 # ------------------------------------------------------------------------------ arrays and grids
-MAX_GRID_VOXELS = 96 ** 3
-"""Cells of an object file's occupancy grid (perception writes 32³-sized grids)."""
+MAX_GRID_VOXELS = 64 ** 3
+"""Cells of an object file's occupancy grid (perception writes 32³-sized grids; at 64³ a mug has
+1.7 mm voxels and `plan` takes 6–9 s, at 96³ 13–18 s). Every other array of an object file is at
+most this many elements of at most 8 bytes."""
+MAX_OBJECT_PIECES = 2048
+"""Box pieces of the exact cover of an object file's occupancy grid (a mug on 64³ needs 350–1100,
+a 32³ perception grid tens to hundreds; scattered voxels need one each, and each costs planning
+time: 2000 pieces plan in about 10 s)."""
+VOXEL_SIZE_RANGE_M = (0.0005, 0.1)
+"""Metres: the voxel edge of an object file's occupancy grid (perception uses 6 and 12.5 mm)."""
+MAX_OBJECT_GRASPS = 100
+"""Grasps an object file may list (the planner tries each with IK: 30 ms apiece when unreachable)."""
+OBJECT_SIZE_SLACK = 1.5
+"""An object file's occupied voxels (or mesh) span at most this times its category's largest
+plausible size (``Category.extent_m``; 0.30 m for a mug, 0.54 m for a shoe)."""
 MAX_KNOTS = 10_000
 """Knots in a trajectory or a seed trajectory (a plan has about 40)."""
+MAX_TRAJECTORY_S = 300.0
+"""Seconds: the time of a trajectory's last knot (a plan lasts 5–30 s; `simulate` runs about 4
+simulated seconds per wall-clock second, so 300 s take about 75 s)."""
 MAX_FRAME_PIXELS = 4096 * 4096
-"""Pixels of an RGBD frame (or a synthetic camera): 16.7 megapixels."""
+"""Pixels of an RGBD frame (or a synthetic camera): 16.7 megapixels (`synth` renders one in 8 s,
+1.6 GB, a 185 MB file)."""
+FOCAL_LENGTH_RANGE_PX = (1.0, 1e5)
+"""Pixels: the focal lengths fx, fy of a frame's or a synthetic camera's intrinsics (the default
+camera has 525; 1 px is a 179° field of view on a 640-pixel image)."""
 MAX_COORDINATE_M = 1_000.0
 """Metres: the largest magnitude of a position anywhere in the world (poses, keypoints, origins)."""
 
