@@ -9,16 +9,21 @@ docs/limits.md) while keeping a hostile file of a few kB to a few seconds and a 
 from __future__ import annotations
 
 # ------------------------------------------------------------------------------ YAML and JSON text
-MAX_SPEC_BYTES = 1 << 20
-"""Bytes: a task spec, solver profile or kPAM config (the shipped specs are 2–5 kB)."""
-MAX_DOCUMENT_BYTES = 256 << 20
-"""Bytes: a trajectory or object JSON file (a trajectory with its embedded object is 1–3 MB)."""
-MAX_YAML_NODES = 2_000_000
-"""Values in one YAML/JSON document after alias expansion (an alias bomb of 2 kB has 10⁷)."""
+MAX_SPEC_BYTES = 256 << 10
+"""Bytes: a task spec, solver profile or kPAM config (the shipped specs are 2–5 kB; PyYAML reads
+15–40k values a second, and 1 MB of small numbers took 26 s and 360 MB to validate)."""
+MAX_DOCUMENT_BYTES = 32 << 20
+"""Bytes: a trajectory or object JSON file (a `plan --rgbd` trajectory with its embedded spec,
+object and observed points is 170 kB; one of MAX_KNOTS knots about 3 MB)."""
+MAX_YAML_NODES = 250_000
+"""Values in one YAML/JSON document after alias expansion (an alias bomb of 2 kB has 10⁷; a 7 kB
+file expanding to 10⁶ took 6 s and 270 MB to load, 21 s and 1 GB at depth 95; a trajectory has
+about 12 values a knot, 130 000 at MAX_KNOTS)."""
 MAX_YAML_ALIASES = 1_000
 """Alias uses (``*name``) in one YAML document (the shipped specs use none)."""
-MAX_YAML_DEPTH = 100
-"""Nesting depth of lists and mappings in one YAML/JSON document (a spec nests 6 deep)."""
+MAX_YAML_DEPTH = 32
+"""Nesting depth of lists and mappings in one YAML/JSON document (a spec and a trajectory nest 6
+deep; loading costs time and memory per value in proportion to its depth)."""
 MAX_INTEGER_DIGITS = 30
 """Digits of an integer literal: larger ones are not a count or an index of anything."""
 
@@ -36,8 +41,8 @@ MAX_BUNDLE_MEMBERS members takes about 1 MB)."""
 # ------------------------------------------------------------------------------ arrays and grids
 MAX_GRID_VOXELS = 64 ** 3
 """Cells of an object file's occupancy grid (perception writes 32³-sized grids; at 64³ a mug has
-1.7 mm voxels and `plan` takes 6–9 s, at 96³ 13–18 s). Every other array of an object file is at
-most this many elements of at most 8 bytes."""
+1.7 mm voxels and `plan` takes 6–9 s, at 96³ 13–18 s). Every other array of an object file holds
+at most 8 × this many bytes."""
 MAX_OBJECT_PIECES = 2048
 """Box pieces of the exact cover of an object file's occupancy grid (a mug on 64³ needs 350–1100,
 a 32³ perception grid tens to hundreds; scattered voxels need one each, and each costs planning
