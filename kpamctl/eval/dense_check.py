@@ -224,14 +224,13 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
     from kpamctl.geometry.scene_bodies import scene_bodies
     from kpamctl.object_model import load_object
     from kpamctl.plan.embed import spec_for
-    from kpamctl.plan.trajectory import load_trajectory
+    from kpamctl.plan.trajectory import check_robot_fit, load_trajectory
     from kpamctl.robot.model import load_robot
 
     traj = load_trajectory(traj_path)
     spec = spec_for(traj, traj_path, spec_path)
     robot = load_robot(spec.robot)
-    if list(robot.joint_names) != list(traj.joint_names):
-        raise InputError(f"{traj_path}: joint names {traj.joint_names} do not match robot '{spec.robot.name}' {list(robot.joint_names)}")
+    check_robot_fit(traj, robot)
     world = CollisionWorld(robot, scene_bodies(spec))
     bodies: tuple[Body, ...] = ()
     truth = None
@@ -245,7 +244,7 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
     elif traj.embedded.get("object"):
         from kpamctl.plan.embed import embedded_object
 
-        bodies = tuple(bodies_from_pieces(embedded_object(traj.embedded["object"]).pieces, "object"))
+        bodies = tuple(bodies_from_pieces(embedded_object(traj.embedded["object"], traj_path).pieces, "object"))
     report = dense_check(world, traj, spec.min_clearance, bodies, step, task=spec)
     if truth is not None:
         from kpamctl.eval.place_check import place_results

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from kpamctl.geometry.convex import ConvexPiece
-from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
+from kpamctl.geometry.voxels import OccupancyGrid, decompose_grid
+from kpamctl.limits import MAX_OBJECT_PIECES
 from kpamctl.object_model import ObjectModel
 from kpamctl.spec.model import TaskSpec
 
@@ -31,15 +32,35 @@ def embed(task: TaskSpec, obj: ObjectModel) -> dict[str, Any]:
     return {"spec_file": str(task.file), "spec_yaml": Path(task.file).read_text(encoding="utf-8"), "object": o}
 
 
-def embedded_object(data: dict[str, Any]) -> ObjectModel:
-    """The object model back from an ``embedded.object`` section."""
+def embedded_object(data: dict[str, Any], source: str | Path = "trajectory") -> ObjectModel:
+    """The object model back from an ``embedded.object`` section that
+    :func:`kpamctl.plan.trajectory.load_trajectory` validated. InputError (exit 3), naming
+    ``source`` (the trajectory's file) and the field, when its geometry is unusable."""
+    from kpamctl.errors import GeometryError, InputError
+
     keypoints = {k: np.asarray(v, dtype=float) for k, v in data["keypoints"].items()}
-    if "occupancy" in data:
-        grid = _unpacked(data["occupancy"])
-        envelope = _unpacked(data["envelope"]) if "envelope" in data else None
-        return ObjectModel(data["category"], keypoints, exact_pieces(grid), occupancy=grid, source="embedded", envelope=envelope)
-    pieces = [ConvexPiece(np.asarray(v, float), name=f"piece{i}") for i, v in enumerate(data["pieces"])]
+    try:
+        if "occupancy" in data:
+            grid = _unpacked(data["occupancy"])
+            envelope = _unpacked(data["envelope"]) if "envelope" in data else None
+            pieces = _exact_cover(grid, source)
+            return ObjectModel(data["category"], keypoints, pieces, occupancy=grid, source="embedded", envelope=envelope)
+        pieces = [ConvexPiece(np.asarray(v, float), name=f"piece{i}") for i, v in enumerate(data["pieces"])]
+    except GeometryError as exc:
+        raise InputError(f"{source}: $.embedded.object: {exc}") from None
     return ObjectModel(data["category"], keypoints, pieces, source="embedded")
+
+
+def _exact_cover(grid: OccupancyGrid, source: str | Path) -> list[ConvexPiece]:
+    """The exact box cover of an embedded grid (as :func:`kpamctl.geometry.voxels.exact_pieces`),
+    of at most MAX_OBJECT_PIECES boxes: a cover far past it is abandoned early. InputError past it."""
+    from kpamctl.errors import GeometryError, InputError
+
+    try:
+        return decompose_grid(grid, MAX_OBJECT_PIECES, 0.0).pieces
+    except GeometryError:
+        raise InputError(f"{source}: $.embedded.object.occupancy: its exact cover needs more than {MAX_OBJECT_PIECES} box "
+                         "pieces (kpamctl.limits.MAX_OBJECT_PIECES); is the grid noisy, with scattered voxels?") from None
 
 
 MAX_OBSERVED_POINTS = 3000
@@ -65,9 +86,36 @@ def spec_for(traj, traj_path: str | Path = "trajectory", spec_path: str | Path |
         return build_task(result.document.data, file)
     if not traj.spec:
         raise InputError(f"{traj_path}: the trajectory names no spec; pass --spec SPEC")
-    path = Path(traj.spec)
+    return _named_spec(Path(traj.spec), traj_path)
+
+
+SPEC_SUFFIXES = (".yaml", ".yml")
+"""What the spec a trajectory names (its ``spec`` field) must end with: it is read only as a YAML task spec."""
+
+
+def _named_spec(path: Path, traj_path: str | Path) -> TaskSpec:
+    """The spec file a trajectory's ``spec`` field names (relative to the trajectory's folder when
+    not found as given). It must be a .yaml/.yml file that reads as a YAML mapping; when it does
+    not, the error gives its name and line:column only, never its text (a trajectory may name any
+    file). A YAML spec with problems reports them as ``kpamctl validate`` does."""
+    from kpamctl.errors import Diagnostic, InputError, SpecError
+    from kpamctl.spec.validate import load_task
+    from kpamctl.spec.yamldoc import load_yaml
+
+    if path.suffix.lower() not in SPEC_SUFFIXES:
+        raise InputError(f"{traj_path}: $.spec: '{path}' is not a .yaml/.yml file; the spec a trajectory names is a "
+                         "YAML task spec (or pass --spec SPEC)")
     if not path.is_absolute() and not path.exists():
         path = Path(traj_path).parent / path
+    if not path.is_file():
+        raise InputError(f"{traj_path}: $.spec: the spec file '{path}' is not found; pass --spec SPEC")
+    try:
+        load_yaml(path)
+    except SpecError as exc:
+        first = exc.diagnostics[0]
+        raise SpecError([Diagnostic(first.file, first.line, first.column, first.path,
+                                    f"not a YAML task spec (the trajectory {traj_path} names it in $.spec; "
+                                    "`kpamctl validate` on it says why); pass --spec SPEC")]) from None
     return load_task(path)
 
 
@@ -92,6 +140,7 @@ def _packed(grid: OccupancyGrid) -> dict[str, Any]:
 
 
 def _unpacked(g: dict[str, Any]) -> OccupancyGrid:
-    n = int(np.prod(g["shape"]))
-    bits = np.unpackbits(np.frombuffer(base64.b64decode(g["bits"]), dtype=np.uint8))[:n]
-    return OccupancyGrid(bits.reshape(g["shape"]).astype(bool), np.asarray(g["origin"], float), float(g["voxel_size"]))
+    """The grid of a :func:`_packed` section (validated by kpamctl.plan.trajectory: bits fill the shape)."""
+    shape = tuple(int(s) for s in g["shape"])
+    bits = np.unpackbits(np.frombuffer(base64.b64decode(g["bits"]), dtype=np.uint8))[:int(np.prod(shape))]
+    return OccupancyGrid(bits.reshape(shape).astype(bool), np.asarray(g["origin"], float), float(g["voxel_size"]))

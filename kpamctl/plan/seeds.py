@@ -25,50 +25,105 @@ from typing import Any, Sequence
 import numpy as np
 
 from kpamctl.errors import InputError
+from kpamctl.limits import MAX_KNOTS
 
 # ------------------------------------------------------------------------------ seed files
 
 
-def load_seed_trajectory(path: str | Path, joint_names: Sequence[str]) -> np.ndarray:
-    """Joint rows (m × nq, rad) from a trajectory.json, a JSON list of rows, or a CSV.
+def load_seed_trajectory(path: str | Path, joint_names: Sequence[str], lower: Sequence[float] | None = None,
+                         upper: Sequence[float] | None = None) -> np.ndarray:
+    """Joint rows (m × nq, rad) from a trajectory.json, a JSON list of rows, or a CSV; with
+    ``lower``/``upper`` (rad) every value within those joint limits (JOINT_LIMIT_TOL, then clipped).
 
-    InputError (exit 3) naming the file, row and column on anything unusable."""
+    InputError (exit 3) naming the file, row and column on anything unusable: a file past
+    MAX_DOCUMENT_BYTES, more than MAX_KNOTS rows, a row of the wrong length, a value that is not
+    a finite number or lies outside its joint's limits."""
+    from kpamctl.plan.trajectory import read_document
+
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: seed trajectory not found")
-    nq = len(joint_names)
-    text = path.read_text(encoding="utf-8", errors="replace")
-    if path.suffix.lower() == ".csv":
-        rows = _csv_rows(path, text, joint_names)
-    else:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg}); a seed is a trajectory.json, "
-                             "a JSON list of joint rows, or a .csv") from None
-        rows = _json_rows(path, data, joint_names)
+    text = read_document(path, "seed trajectory")
+    if text is None:
+        raise InputError(f"{path}: cannot be read as UTF-8 text; a seed is a trajectory.json, a JSON list of joint rows, or a .csv")
+    rows = _csv_rows(path, text, joint_names) if path.suffix.lower() == ".csv" else _json_rows(path, _json(path, text), joint_names)
     if len(rows) < 2:
         raise InputError(f"{path}: a seed trajectory needs at least 2 joint rows, got {len(rows)}")
+    if len(rows) > MAX_KNOTS:
+        raise InputError(f"{path}: {len(rows)} joint rows; a seed trajectory has at most {MAX_KNOTS} (kpamctl.limits.MAX_KNOTS)")
+    nq = len(joint_names)
     out = np.zeros((len(rows), nq))
     for i, row in enumerate(rows):
         if len(row) != nq:
             raise InputError(f"{path}: row {i + 1} has {len(row)} values; the robot has {nq} joints ({', '.join(joint_names)})")
-        try:
-            out[i] = [float(v) for v in row]
-        except (TypeError, ValueError):
-            raise InputError(f"{path}: row {i + 1} has a value that is not a number: {row}") from None
-        if not np.isfinite(out[i]).all():
-            raise InputError(f"{path}: row {i + 1} has a non-finite value: {row}")
+        for j, value in enumerate(row):
+            out[i, j] = _seed_value(f"{path}: row {i + 1}", f"in column {j + 1} ({joint_names[j]})", value)
+    if lower is not None and upper is not None:
+        _check_limits(path, out, joint_names, np.asarray(lower, float), np.asarray(upper, float))
+        out = np.clip(out, lower, upper)
     return out
 
 
+def _json(path: Path, text: str) -> Any:
+    """The JSON data of a seed file; InputError (located) when it is not JSON."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}:{exc.lineno}:{exc.colno}: not valid JSON ({exc.msg}); a seed is a trajectory.json, "
+                         "a JSON list of joint rows, or a .csv") from None
+    except (ValueError, RecursionError) as exc:  # an integer of thousands of digits; nesting past the recursion limit
+        what = "nested too deep" if isinstance(exc, RecursionError) else str(exc)
+        raise InputError(f"{path}: not usable JSON ({what}); a seed is a trajectory.json, a JSON list of joint rows, "
+                         "or a .csv") from None
+
+
+def _seed_value(row: str, column: str, value: Any) -> float:
+    """One joint value (rad) of a seed row; InputError naming the ``row`` and ``column`` unless it is
+    a finite number."""
+    if isinstance(value, bool):  # JSON true/false
+        raise InputError(f"{row} has a value that is not a number {column}: {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{row} has a value that is not a number {column}: {_shown(value)}") from None
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise InputError(f"{row} has a non-finite value {column}: {_shown(value)}")
+    return x
+
+
+def _shown(value: Any) -> str:
+    """A value for a message: itself when short, else what it is."""
+    if isinstance(value, int):
+        digits = len(str(abs(value)))
+        return str(value) if digits <= 20 else f"an integer of {digits} digits"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return repr(value) if len(value) <= 40 else f"a text of {len(value)} characters"
+    return f"a {type(value).__name__}"
+
+
+def _check_limits(path: Path, rows: np.ndarray, joint_names: Sequence[str], lower: np.ndarray, upper: np.ndarray) -> None:
+    """InputError at the first value outside its joint's limits (by more than JOINT_LIMIT_TOL)."""
+    from kpamctl.plan.trajectory import JOINT_LIMIT_TOL
+
+    bad = np.argwhere((rows < lower - JOINT_LIMIT_TOL) | (rows > upper + JOINT_LIMIT_TOL))
+    if len(bad):
+        i, j = (int(v) for v in bad[0])
+        raise InputError(f"{path}: row {i + 1} has a value outside its joint's limits in column {j + 1} ({joint_names[j]}): "
+                         f"{rows[i, j]:.6g} rad, limits [{lower[j]:.6g}, {upper[j]:.6g}]")
+
+
 def seed_rows(task, path: str | Path | None) -> np.ndarray | None:
-    """``--seed-trajectory`` for ``task``'s robot (None without one)."""
+    """``--seed-trajectory`` for ``task``'s robot (None without one), within its joint limits."""
     if path is None:
         return None
     from kpamctl.plan.planner import world_for
 
-    return load_seed_trajectory(path, world_for(task)[0].joint_names)
+    robot = world_for(task)[0]
+    return load_seed_trajectory(path, robot.joint_names, robot.lower, robot.upper)
 
 
 def _json_rows(path: Path, data: Any, joint_names: Sequence[str]) -> list:

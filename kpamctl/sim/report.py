@@ -31,6 +31,8 @@ def text_lines(result: SimulationResult, trajectory: str, truth: str) -> list[st
         tol = "" if e.tolerance is None else f" (tolerance {e.tolerance * scale:g} {unit})"
         verdict = ("holds" if e.holds else "VIOLATED") if e.judged else ("holds" if e.holds else "off") + ", reported only"
         out.append(f"  place {e.label}: {e.value * scale:.1f} {unit}{tol}  {verdict}")
+    for w in r.warnings:
+        out.append(f"  MuJoCo warning: {w}")
     out.append(("success: " if r.success else f"{r.failure}: ") + r.reason)
     out.append(r.summary())
     return out

@@ -93,6 +93,8 @@ class SimulationResult:
     times_s: dict[str, float] = field(default_factory=dict)
     """Wall-clock time per stage (s)."""
     frames_written: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    """MuJoCo's warnings during the run (an unstable simulation is a failure)."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready data (lists and numbers)."""

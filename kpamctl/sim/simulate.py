@@ -15,8 +15,10 @@ from __future__ import annotations
 import math
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -26,7 +28,7 @@ import mujoco  # noqa: E402  (the physics extra; kpamctl.sim is never imported b
 
 from kpamctl.errors import InputError  # noqa: E402
 from kpamctl.plan.embed import spec_for  # noqa: E402
-from kpamctl.plan.trajectory import Trajectory  # noqa: E402
+from kpamctl.plan.trajectory import Trajectory, check_robot_fit  # noqa: E402
 from kpamctl.robot.model import RobotModel, load_robot  # noqa: E402
 from kpamctl.sim.judge import PoseKnot, at_target, place_errors, target_of  # noqa: E402
 from kpamctl.sim.mjcf import FINGER_SPEED, Contacts, SimScene, build_scene  # noqa: E402
@@ -112,8 +114,7 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
         raise InputError(f"{frames}: --frames needs a folder, and this is a file")
     task = spec if spec is not None else spec_for(traj)
     robot = load_robot(task.robot)
-    if list(robot.joint_names) != list(traj.joint_names):
-        raise InputError(f"trajectory joints {traj.joint_names} do not match robot '{task.robot.name}' {list(robot.joint_names)}")
+    check_robot_fit(traj, robot)
     if traj.T_ee_object is None:
         raise InputError("the trajectory carries no grasp (grasp.T_ee_object); nothing to execute")
     sched = schedule_of(traj)
@@ -122,22 +123,27 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
         obj = replace(obj, mass=options.object_mass)
     times["load"] = time.perf_counter() - t_wall
 
-    t = time.perf_counter()
     if options.grip_force is not None and not options.grip_force > 0:
         raise InputError(f"grip force must be > 0 N, got {options.grip_force}")
     pictures: list[np.ndarray] | None = [] if (video is not None or frames is not None) else None
-    scene = build_scene(task, robot, obj, timestep=options.timestep, friction=options.friction,
-                        grip_force=options.grip_force, visual=pictures is not None)
-    model = scene.model()
-    data = mujoco.MjData(model)
-    times["export"] = time.perf_counter() - t
+    with mujoco_warnings() as mj_warnings:
+        t = time.perf_counter()
+        scene = build_scene(task, robot, obj, timestep=options.timestep, friction=options.friction,
+                            grip_force=options.grip_force, visual=pictures is not None)
+        model = scene.model()
+        data = mujoco.MjData(model)
+        times["export"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    watch = _run(model, data, scene, sched, obj, options, pictures)
-    times["simulate"] = time.perf_counter() - t
+        t = time.perf_counter()
+        watch = _run(model, data, scene, sched, obj, options, pictures)
+        times["simulate"] = time.perf_counter() - t
 
     t = time.perf_counter()
     result = _judge(task, robot, traj, sched, obj, model, data, scene, watch, options)
+    result.warnings = mj_warnings
+    if _went_unstable(data):
+        result.success, result.failure = False, EXECUTION_FAILURE
+        result.reason = f"the simulation went unstable (MuJoCo: {mj_warnings[0] if mj_warnings else 'bad state'}); {result.reason}"
     times["judge"] = time.perf_counter() - t
     if pictures is not None:
         t = time.perf_counter()
@@ -151,6 +157,30 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
     result.times_s = {k: round(v, 4) for k, v in times.items()}
     result.wall_time_s = time.perf_counter() - t_wall
     return result
+
+
+@contextmanager
+def mujoco_warnings() -> Iterator[list[str]]:
+    """MuJoCo's warnings inside the block, gathered into the list it yields instead of printed and
+    appended to ``MUJOCO_LOG.TXT`` in the current folder (MuJoCo's default); the handler that was
+    set before is set again after."""
+    seen: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(seen.append)
+    try:
+        yield seen
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+             mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+"""MuJoCo's warnings of a state gone non-finite or huge (it then resets the state and goes on)."""
+
+
+def _went_unstable(data) -> bool:
+    """Whether MuJoCo found a non-finite or huge position, velocity, acceleration or control."""
+    return any(data.warning[int(w)].number > 0 for w in _UNSTABLE)
 
 
 # ---------------------------------------------------------------------------------------------
