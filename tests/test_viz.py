@@ -341,7 +341,7 @@ def test_a_trajectory_without_object_or_embedded_spec_still_gets_a_page(tmp_path
     wrong = Trajectory(robot="iiwa14_wsg50", joint_names=["a", "b"], knots=[Knot(t, np.zeros(2), 0.1, "approach") for t in (0.0, 1.0)], spec=str(SPEC))
     save_trajectory(wrong, tmp_path / "wrong.json")
     result = run_cli("view", tmp_path / "wrong.json", "-o", tmp_path / "w.html")
-    assert result.code == 3 and "joint names" in result.err and not (tmp_path / "w.html").exists()
+    assert result.code == 3 and "$.joint_names" in result.err and "do not match" in result.err and not (tmp_path / "w.html").exists()
 
 
 def test_decimation_keeps_a_thin_walled_surface_closed():

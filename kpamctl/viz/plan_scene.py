@@ -257,15 +257,14 @@ def plan_scene(traj: Trajectory, source: str | Path = "") -> PlanScene:
     from kpamctl.geometry.scene_bodies import scene_bodies
     from kpamctl.plan.embed import embedded_object
     from kpamctl.plan.planner import planning_bodies
+    from kpamctl.plan.trajectory import check_robot_fit
     from kpamctl.robot.model import load_robot
 
     if not traj.knots:
         raise InputError(f"{source or 'trajectory'}: the trajectory has no knots")
     task = spec_for(traj, source or "trajectory")
     robot = load_robot(task.robot)
-    if list(robot.joint_names) != list(traj.joint_names):
-        raise InputError(f"{source or 'trajectory'}: joint names {traj.joint_names} do not match robot "
-                         f"'{task.robot.name}' {list(robot.joint_names)}")
+    check_robot_fit(traj, robot)
     statics = scene_bodies(task)
     world = CollisionWorld(robot, statics)
     modes = knot_modes(traj)
@@ -278,7 +277,7 @@ def plan_scene(traj: Trajectory, source: str | Path = "") -> PlanScene:
         solids.append(NamedMesh(name, obj.kind.key, merged(parts)))
     arm, hand = _robot_meshes(traj, world)
 
-    obj_model = embedded_object(traj.embedded["object"]) if (traj.embedded or {}).get("object") else None
+    obj_model = embedded_object(traj.embedded["object"], traj.file or source or "trajectory") if (traj.embedded or {}).get("object") else None
     bodies, envelope = planning_bodies(obj_model, task) if obj_model is not None else ((), None)
     if obj_model is not None and obj_model.occupancy is not None:
         # the completed shape: the envelope perception predicted (its mesh is of that), else the occupancy
