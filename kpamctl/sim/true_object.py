@@ -20,6 +20,7 @@ from kpamctl.errors import InputError
 from kpamctl.eval.truth import TRUTH_VOXEL
 from kpamctl.geometry.voxels import exact_pieces
 from kpamctl.sim.voxelize import truth_grid
+from kpamctl.truth_file import read_truth_file, truth_grid_extent
 
 MASS_KG: dict[str, float] = {"mug": 0.30, "shoe": 0.40}
 """Default mass (kg) of a category's instances: a ceramic mug, a light shoe."""
@@ -55,16 +56,6 @@ class TrueObject:
         return self.vertices @ T_world_object[:3, :3].T + T_world_object[:3, 3]
 
 
-def _rigid(T: np.ndarray, path: Path) -> np.ndarray:
-    T = np.asarray(T, dtype=float)
-    if T.shape != (4, 4) or not np.isfinite(T).all():
-        raise InputError(f"{path}: truth 'T_world_object' must be a finite 4×4 transform")
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(T[3], [0, 0, 0, 1]):
-        raise InputError(f"{path}: truth 'T_world_object' is not a rigid transform")
-    return T
-
-
 def load_true_object(path: str | Path, mass: float | None = None, voxel: float = TRUTH_VOXEL) -> TrueObject:
     """The true object of a ``*.truth.npz`` ready for physics; ``mass`` (kg) defaults by category.
 
@@ -72,36 +63,16 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
     true solid at ``voxel`` (m) exactly as it does (numpy ray parity, :mod:`kpamctl.sim.voxelize`).
     Raises :class:`InputError` (exit 3), naming the file, for an unreadable or incomplete truth file.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such truth file")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except Exception:  # noqa: BLE001 - any unreadable archive is bad input
-        raise InputError(f"{path}: not a truth file (a .truth.npz written by kpamctl synth)") from None
-    for key in ("vertices", "triangles", "keypoint_names", "keypoints", "category", "T_world_object"):
-        if key not in data:
-            raise InputError(f"{path}: truth file lacks '{key}'")
-    T = _rigid(data["T_world_object"], path)
-    try:
-        V = np.asarray(data["vertices"], float).reshape(-1, 3)
-        F = np.asarray(data["triangles"], np.int64).reshape(-1, 3)
-        names = [str(n) for n in np.asarray(data["keypoint_names"]).reshape(-1)]
-        kp = np.asarray(data["keypoints"], float).reshape(len(names), 3)
-        category = str(data["category"])
-        support = float(data["support_z"]) if "support_z" in data else float(V[:, 2].min())
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{path}: malformed truth arrays: {exc}") from None
-    if len(V) == 0 or len(F) == 0 or not np.isfinite(V).all() or F.min() < 0 or F.max() >= len(V):
-        raise InputError(f"{path}: truth mesh is empty, not finite or indexes missing vertices")
+    truth = read_truth_file(path, require_pose=True)
+    T, V, F, category = truth.T_world_object, truth.vertices, truth.triangles, truth.category
+    truth_grid_extent(truth, voxel)  # bounded before voxelising
     if mass is None:
         mass = MASS_KG.get(category, DEFAULT_MASS_KG)
     if not (np.isfinite(mass) and mass > 0):
         raise InputError(f"object mass must be > 0 kg, got {mass}")
-    pieces = exact_pieces(truth_grid(V, F, support, voxel))
+    pieces = exact_pieces(truth_grid(V, F, truth.support_z, voxel))
     if not pieces:
-        raise InputError(f"{path}: the true mesh encloses no volume at {voxel * 1000:g} mm")
+        raise InputError(f"{truth.path}: the true mesh encloses no volume at {voxel * 1000:g} mm")
     T_inv = np.linalg.inv(T)
     R_inv, t_inv = T_inv[:3, :3], T_inv[:3, 3]
     boxes = []
@@ -114,7 +85,7 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
         boxes=tuple(boxes),
         vertices=V @ R_inv.T + t_inv,
         triangles=F,
-        keypoints={n: R_inv @ kp[i] + t_inv for i, n in enumerate(names)},
+        keypoints={n: R_inv @ truth.keypoints[i] + t_inv for i, n in enumerate(truth.keypoint_names)},
         mass=float(mass),
-        source=str(path),
+        source=str(truth.path),
     )
