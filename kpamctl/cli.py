@@ -152,13 +152,12 @@ def synth(
     camera: Annotated[Optional[str], typer.Option("--camera", help="Override the camera draw: distance=0.8,elevation_deg=50,azimuth_deg=10,width=640,height=480,fx=525,target=x;y;z")] = None,
 ) -> None:
     """Render a synthetic RGBD frame of SPEC's scene with a never-seen instance; ground truth goes to a separate file."""
-    from kpamctl.fileio import all_or_nothing, check_outputs
+    from kpamctl.fileio import check_outputs
     from kpamctl.synth import synth_frame, truth_path_for
 
     camera_options = _camera_options(camera)
     check_outputs({"-o/--output": output, "truth file": truth_path_for(output)}, inputs=[spec, mesh, keypoints])
-    with all_or_nothing():  # the frame and its truth, or neither
-        result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=camera_options)
+    result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=camera_options)
     typer.echo(f"wrote {result.frame_path} and {result.truth_path} ({result.category} seed {result.seed}, {result.visible_pixels} object pixels)")
 
 

@@ -41,6 +41,13 @@ METHODS: tuple[str, ...] = ("coacd", "voxels", "hull")
 MESH_SUFFIXES: tuple[str, ...] = (".obj", ".ply", ".stl")
 #: Bump when the decomposition or the cache layout changes; old entries are then ignored.
 CACHE_FORMAT = "kpamctl-pieces-1"
+#: Bytes of a PLY file searched for its ``end_header`` line.
+PLY_HEADER_BYTES = 1 << 16
+#: Bytes of one value of each PLY property type in a binary file.
+_PLY_TYPE_BYTES = {
+    "char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2, "uint16": 2,
+    "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8,
+}
 
 
 class TriangleMesh(NamedTuple):
@@ -83,6 +90,10 @@ def load_mesh(path: str | os.PathLike[str], max_extent_m: float = 10.0) -> Trian
         raise GeometryError(f"{p}: unsupported mesh format {p.suffix!r}; use {MESH_SUFFIXES}")
     if p.stat().st_size == 0:
         raise GeometryError(f"{p}: empty file")
+    if p.suffix.lower() == ".ply":
+        problem = _ply_header_problem(p)
+        if problem:
+            raise GeometryError(f"{p}: {problem}")
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh = o3d.io.read_triangle_mesh(str(p))
     if len(mesh.triangles) == 0 or len(mesh.vertices) == 0:
@@ -118,6 +129,44 @@ def load_mesh(path: str | os.PathLike[str], max_extent_m: float = 10.0) -> Trian
         raise GeometryError(f"{p}: mesh has zero extent")
     triangles = np.asarray(mesh.triangles, dtype=np.int64).copy()
     return TriangleMesh(vertices, triangles, p)
+
+
+def _ply_header_problem(path: Path) -> str | None:
+    """Why the PLY file's header cannot be true, or None: it declares more elements than the bytes
+    after it can hold (a reader allocates what the header declares: a 200-byte file declaring 10⁹
+    vertices takes 24 GB), or it does not end within PLY_HEADER_BYTES, or a line is malformed."""
+    with open(path, "rb") as fh:
+        head = fh.read(PLY_HEADER_BYTES)
+    if not head.startswith(b"ply"):
+        return None  # not PLY at all: the reader finds no triangles in it
+    end = head.find(b"end_header")
+    if end < 0:
+        return f"PLY header has no 'end_header' line in its first {PLY_HEADER_BYTES} bytes"
+    body = path.stat().st_size - (head.find(b"\n", end) + 1 if head.find(b"\n", end) >= 0 else len(head))
+    binary, need, elements = False, 0, []
+    for raw in head[:end].decode("latin-1").splitlines():
+        words = raw.split()
+        if not words or words[0] in ("ply", "comment", "obj_info"):
+            continue
+        try:
+            if words[0] == "format":
+                binary = words[1] != "ascii"
+            elif words[0] == "element":
+                elements.append([words[1], int(words[2]), 0])
+            elif words[0] == "property" and elements:
+                # a list costs at least its count; an ascii value at least a digit and a separator
+                kind = words[2] if words[1] == "list" else words[1]
+                elements[-1][2] += _PLY_TYPE_BYTES[kind] if binary else 2
+        except (IndexError, ValueError, KeyError):
+            return f"malformed PLY header line {raw.strip()!r}"
+    for name, count, per in elements:
+        if count < 0:
+            return f"PLY header declares {count} {name} elements"
+        need += count * per
+        if need > body:
+            return (f"PLY header declares {count} '{name}' elements, at least {need} bytes, but the file holds "
+                    f"{body} bytes after its header")
+    return None
 
 
 def voxelize_mesh(mesh: TriangleMesh, resolution: int = 32) -> OccupancyGrid:

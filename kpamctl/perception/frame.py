@@ -18,13 +18,17 @@ ground truth by mistake.
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from kpamctl.errors import FrameError
+from kpamctl.limits import FOCAL_LENGTH_RANGE_PX, MAX_COORDINATE_M, MAX_FRAME_PIXELS
+
+if TYPE_CHECKING:
+    from kpamctl.npz_io import ArrayHeader
 
 #: A median depth (metres) above this means the file is in millimetres.
 MAX_MEDIAN_DEPTH_M = 20.0
@@ -32,6 +36,9 @@ MAX_MEDIAN_DEPTH_M = 20.0
 RIGID_TOL = 1e-4
 TRUTH_SUFFIX = ".truth.npz"
 REQUIRED_KEYS = ("rgb", "depth", "K", "T_world_camera")
+OPTIONAL_KEYS = ("mask", "instance")
+#: Bytes per pixel an image array may hold (rgb: 3 × uint8; depth, mask: up to 8-byte numbers).
+_MAX_BYTES_PER_PIXEL = {"rgb": 3, "depth": 8, "mask": 8}
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,21 +93,19 @@ def _fail(path: Path, key: str, message: str) -> FrameError:
 def load_frame(path: str | os.PathLike[str]) -> Frame:
     """Load and validate ``frame.npz``; :class:`FrameError` (exit 3) naming the file and the key.
 
-    Checks: required keys; shapes and dtypes; depth finite, ≥ 0 and in metres (median of the
-    returns ≤ :data:`MAX_MEDIAN_DEPTH_M`); ``K`` a pinhole with positive focal lengths and the
-    principal point inside the image; ``T_world_camera`` rigid (orthonormal R with det +1, last
-    row [0, 0, 0, 1]); ``mask`` and ``instance`` together, the instance present in the mask.
+    Checks: required keys; every array's declared size before it is read (at most
+    MAX_FRAME_PIXELS pixels); shapes and dtypes; depth finite, ≥ 0, within MAX_COORDINATE_M and in
+    metres (median of the returns ≤ :data:`MAX_MEDIAN_DEPTH_M`); ``K`` a pinhole with focal lengths
+    in FOCAL_LENGTH_RANGE_PX, skew at most fx and the principal point inside the image;
+    ``T_world_camera`` rigid (orthonormal R with det +1, last row [0, 0, 0, 1]) and within
+    MAX_COORDINATE_M; ``mask`` and ``instance`` together, the instance present in the mask.
     """
     p = Path(path)
     if is_truth_path(p):
         raise FrameError(f"{p}: this is a ground-truth file; give the frame itself (…/frame.npz), not {TRUTH_SUFFIX}")
     if not p.is_file():
         raise FrameError(f"{p}: frame file not found")
-    try:
-        with np.load(p, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise FrameError(f"{p}: not a readable .npz archive ({exc})") from None
+    data = _read_arrays(p)
     for key in REQUIRED_KEYS:
         if key not in data:
             raise _fail(p, key, f"missing; a frame needs {', '.join(REQUIRED_KEYS)} (and optionally mask + instance)")
@@ -113,6 +118,44 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
     return Frame(p, rgb, depth, K, T, mask, instance)
 
 
+def _read_arrays(p: Path) -> dict[str, np.ndarray]:
+    """The frame's arrays (:data:`REQUIRED_KEYS`, :data:`OPTIONAL_KEYS`; no other is read), each
+    read only once its header shows it within bounds (:func:`_header_problem`): a lying or huge
+    header is refused before its data is inflated."""
+    from kpamctl.npz_io import NpzError, npz_headers, npz_read
+
+    keys = REQUIRED_KEYS + OPTIONAL_KEYS
+    try:
+        headers = npz_headers(p)
+    except NpzError as exc:
+        raise FrameError(f"{p}: {exc}") from None
+    for key in keys:
+        problem = _header_problem(key, headers[key]) if key in headers else None
+        if problem:
+            raise _fail(p, key, problem)
+    try:
+        return npz_read(p, keys)
+    except NpzError as exc:
+        raise FrameError(f"{p}: {exc}") from None
+
+
+def _header_problem(key: str, head: "ArrayHeader") -> str | None:
+    """Why the array ``key`` is too large to read, from its header: an image (rgb, depth, mask)
+    of more than MAX_FRAME_PIXELS pixels or more than its bytes per pixel, another array of more
+    than 16 values of 8 bytes (K, T_world_camera, instance); None when it is within bounds."""
+    per_pixel = _MAX_BYTES_PER_PIXEL.get(key)
+    if per_pixel is None:
+        limit = 16 * 8
+    else:
+        pixels = int(np.prod(head.shape[:2], dtype=object))
+        if pixels > MAX_FRAME_PIXELS:
+            return f"declares {'×'.join(map(str, head.shape[:2]))} pixels, more than the limit of {MAX_FRAME_PIXELS}"
+        limit = per_pixel * MAX_FRAME_PIXELS
+    if head.nbytes > limit:
+        return f"declares shape {head.shape} of {head.dtype} ({head.nbytes} bytes), more than the {limit} bytes it may hold"
+    return None
+
+
 def _depth(p: Path, depth: np.ndarray) -> np.ndarray:
     if depth.ndim != 2 or min(depth.shape) < 1:
         raise _fail(p, "depth", f"must be an H×W array, got shape {depth.shape}")
@@ -122,6 +165,8 @@ def _depth(p: Path, depth: np.ndarray) -> np.ndarray:
         raise _fail(p, "depth", "has non-finite values (NaN/inf); use 0 for pixels without a return")
     if (depth < 0).any():
         raise _fail(p, "depth", "has negative values; depth is metres ≥ 0 (0 = no return)")
+    if depth.max() > MAX_COORDINATE_M:
+        raise _fail(p, "depth", f"has depths up to {float(depth.max()):.4g} m, beyond the {MAX_COORDINATE_M:g} m any position may be")
     returns = depth[depth > 0]
     if returns.size == 0:
         raise _fail(p, "depth", "has no pixel with a depth return")
@@ -149,11 +194,30 @@ def _intrinsics(p: Path, K: np.ndarray, wh: tuple[int, int]) -> np.ndarray:
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     if not (fx > 0 and fy > 0):
         raise _fail(p, "K", f"is not a pinhole: focal lengths must be positive, got fx={fx:.4g}, fy={fy:.4g}")
+    lo, hi = FOCAL_LENGTH_RANGE_PX
+    if not (lo <= fx <= hi and lo <= fy <= hi):
+        raise _fail(p, "K", f"focal lengths fx={fx:.4g}, fy={fy:.4g} must be {lo:g}–{hi:g} pixels")
+    if abs(K[0, 1]) > fx:
+        raise _fail(p, "K", f"skew K[0, 1] = {K[0, 1]:.4g} is larger than fx = {fx:.4g}")
     if not (0 <= cx <= w - 1 and 0 <= cy <= h - 1):
         raise _fail(p, "K", f"principal point ({cx:.4g}, {cy:.4g}) lies outside the {w}×{h} image")
     if abs(K[1, 0]) > 0 or abs(K[2, 0]) > 0 or abs(K[2, 1]) > 0 or abs(K[2, 2] - 1) > 1e-9:
         raise _fail(p, "K", "is not a pinhole: the last row must be [0, 0, 1] and K[1, 0] = 0")
     return K
+
+
+def rigid_problem(T: np.ndarray) -> str | None:
+    """Why the finite 4×4 ``T`` is not a rigid transform, or None: its last row [0, 0, 0, 1], its
+    rotation orthonormal with det +1 (each within :data:`RIGID_TOL`)."""
+    if np.abs(T[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
+        return f"is not rigid: the last row must be [0, 0, 0, 1], got {T[3].tolist()}"
+    R = T[:3, :3]
+    err = np.abs(R.T @ R - np.eye(3)).max()
+    if err > RIGID_TOL:
+        return f"is not rigid: its rotation is not orthonormal (|RᵀR − I| = {err:.3g})"
+    if np.linalg.det(R) < 0:
+        return "is not rigid: its rotation has det −1 (a reflection)"
+    return None
 
 
 def _pose(p: Path, T: np.ndarray) -> np.ndarray:
@@ -162,14 +226,12 @@ def _pose(p: Path, T: np.ndarray) -> np.ndarray:
     T = T.astype(np.float64)
     if not np.isfinite(T).all():
         raise _fail(p, "T_world_camera", "has non-finite values")
-    if np.abs(T[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
-        raise _fail(p, "T_world_camera", f"is not rigid: the last row must be [0, 0, 0, 1], got {T[3].tolist()}")
-    R = T[:3, :3]
-    err = np.abs(R.T @ R - np.eye(3)).max()
-    if err > RIGID_TOL:
-        raise _fail(p, "T_world_camera", f"is not rigid: its rotation is not orthonormal (|RᵀR − I| = {err:.3g})")
-    if np.linalg.det(R) < 0:
-        raise _fail(p, "T_world_camera", "is not rigid: its rotation has det −1 (a reflection)")
+    problem = rigid_problem(T)
+    if problem:
+        raise _fail(p, "T_world_camera", problem)
+    far = float(np.abs(T[:3, 3]).max())
+    if far > MAX_COORDINATE_M:
+        raise _fail(p, "T_world_camera", f"places the camera {far:.4g} m out, beyond the ±{MAX_COORDINATE_M:g} m any position may be")
     return T
 
 

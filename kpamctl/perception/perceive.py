@@ -179,7 +179,7 @@ def save_object_file(perception: Perception, path: str | os.PathLike[str]) -> Pa
     ``mesh_triangles`` (the envelope's surface), and extras the loader ignores: ``expected_error``
     (K, m), ``points`` / ``normals`` (the point cloud), ``T_world_obs`` (frame O).
     """
-    from kpamctl.synth.npz_io import write_npz_atomic
+    from kpamctl.npz_io import write_npz_atomic
 
     p = Path(path)
     if p.suffix != ".npz" or is_truth_path(p):

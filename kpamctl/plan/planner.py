@@ -23,7 +23,7 @@ from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pi
 from kpamctl.geometry.scene_bodies import scene_bodies
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
 from kpamctl.grasp.topdown import GraspCandidate, topdown_grasps
-from kpamctl.object_model import ObjectModel
+from kpamctl.object_model import ObjectModel, check_object_for_task
 from kpamctl.optim.sqp import SQPResult, solve_sqp
 from kpamctl.plan.embed import embed
 from kpamctl.plan.layout import make_layout
@@ -404,6 +404,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     initial path (kpamctl.plan.seeds); ``restart`` ≥ 1: perturbed initial paths and RRT seed;
     ``control``: records the SQP attempts, or replays recorded ones without the wall clock."""
     check_qp_backend(task)
+    check_object_for_task(obj, task)
     control = control if control is not None else PlanControl()
     report = PlanReport(restart=restart)
     t0 = time.perf_counter()

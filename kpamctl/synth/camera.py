@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from kpamctl.errors import InputError
+from kpamctl.limits import FOCAL_LENGTH_RANGE_PX, MAX_COORDINATE_M, MAX_FRAME_PIXELS
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT, DEFAULT_FX = 640, 480, 525.0
 DISTANCE_RANGE = (0.6, 1.0)  # metres
@@ -67,24 +68,31 @@ class CameraOptions:
         return opts
 
     def _check(self) -> None:
+        """InputError naming the first option out of range: distance, angles and fx finite and in
+        range, width/height whole pixels with at most MAX_FRAME_PIXELS in all, target a point."""
         def number(name: str, v: Any, lo: float, hi: float) -> None:
             if v is None:
                 return
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-                raise InputError(f"camera option {name}={v!r} must be a number in [{lo}, {hi}]")
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v) or not lo <= v <= hi:
+                raise InputError(f"camera option {name}={v!r} must be a number in [{lo:g}, {hi:g}]")
 
         number("distance", self.distance, 0.05, 20.0)
         number("elevation_deg", self.elevation_deg, -89.0, 89.0)
         number("azimuth_deg", self.azimuth_deg, -360.0, 360.0)
-        number("fx", self.fx, 1.0, 1e5)
+        number("fx", self.fx, *FOCAL_LENGTH_RANGE_PX)
         for name in ("width", "height"):
             v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 8 <= v <= 8192):
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 8 <= v <= 8192):
                 raise InputError(f"camera option {name}={v!r} must be an integer number of pixels in [8, 8192]")
+        pixels = (self.width or DEFAULT_WIDTH) * (self.height or DEFAULT_HEIGHT)
+        if pixels > MAX_FRAME_PIXELS:
+            raise InputError(f"camera options width={self.width or DEFAULT_WIDTH}, height={self.height or DEFAULT_HEIGHT} "
+                             f"make {pixels} pixels, more than the limit of {MAX_FRAME_PIXELS}")
         if self.target is not None:
             t = np.asarray(self.target, dtype=float) if _numeric(self.target) else None
-            if t is None or t.shape != (3,) or not np.isfinite(t).all():
-                raise InputError(f"camera option target={self.target!r} must be [x, y, z] in metres")
+            if t is None or t.shape != (3,) or not np.isfinite(t).all() or np.abs(t).max() > MAX_COORDINATE_M:
+                raise InputError(f"camera option target={self.target!r} must be [x, y, z] in metres "
+                                 f"(within ±{MAX_COORDINATE_M:g} m)")
 
 
 def _numeric(v: Any) -> bool:

@@ -48,7 +48,7 @@ from kpamctl.errors import InputError
 from kpamctl.fileio import write_atomic
 from kpamctl.synth.instance import envelope_occupancy, make_instance, solid_occupancy
 from kpamctl.synth.mesh_utils import signed_volume, transform_points
-from kpamctl.synth.npz_io import TEMP_GLOB, write_npz_atomic
+from kpamctl.npz_io import TEMP_GLOB, write_npz_atomic
 from kpamctl.synth.objects import procedural_object
 from kpamctl.synth.splits import split_seeds
 from kpamctl.synth.world import SceneContext, SynthView, load_spec, scene_context, synth_view

@@ -3,8 +3,8 @@
 
 ``frame.npz`` holds exactly what a real sensor gives (see :data:`FRAME_KEYS`) and nothing from
 the ground truth; the truth file holds the world-frame mesh, the keypoints, the object pose and
-the instance parameters. Both are written atomically, the truth first, so an existing frame
-always has its complete truth beside it.
+the instance parameters. Both are rendered first, then written atomically as a pair
+(:func:`kpamctl.fileio.all_or_nothing`): either both files appear or neither does.
 """
 
 from __future__ import annotations
@@ -19,10 +19,11 @@ import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
+from kpamctl.fileio import all_or_nothing, check_outputs
 from kpamctl.spec.model import TaskSpec
 from kpamctl.synth.camera import Camera, CameraOptions
 from kpamctl.synth.noise import DEFAULT_NOISE, NoiseModel
-from kpamctl.synth.npz_io import write_npz_atomic
+from kpamctl.npz_io import write_npz_atomic
 from kpamctl.synth.objects import procedural_object, user_object
 from kpamctl.synth.world import SynthView, scene_context, synth_view
 
@@ -117,8 +118,10 @@ def synth_frame(
     The object is the procedural instance of ``seed`` (shape, placement, camera and noise all
     follow from it), or the user mesh ``mesh`` with optional ``keypoints_json`` (names of the
     spec's category, mesh frame). ``camera`` overrides fields of the random camera draw.
-    ``out_path`` must end in ``.npz``. Raises SpecError / InputError / GeometryError (exit code 3)
-    for unusable inputs.
+    ``out_path`` must end in ``.npz``; it and its truth path are checked before any work
+    (:func:`kpamctl.fileio.check_outputs`). Raises SpecError / InputError / GeometryError (exit code 3)
+    for unusable inputs, among them a view in which the object has no visible pixel (nothing is
+    written then).
     """
     out = Path(out_path)
     if out.suffix != ".npz":
@@ -127,11 +130,20 @@ def synth_frame(
         raise InputError(f"seed must be a non-negative integer, got {seed!r}")
     if keypoints_json is not None and mesh is None:
         raise InputError("keypoints_json is only used with mesh=…; procedural objects have their own keypoints")
+    camera = CameraOptions.parse(camera)
+    truth = truth_path_for(out)
+    spec_file = None if isinstance(spec, TaskSpec) else spec
+    check_outputs({"frame": out, "truth file": truth}, inputs=[spec_file, mesh, keypoints_json])
     ctx = scene_context(spec)
     category = ctx.spec.category
     obj = user_object(mesh, category, int(seed), keypoints_json) if mesh is not None else procedural_object(category, int(seed))
     view = synth_view(ctx, obj, int(seed), noise=noise, camera=camera, noise_model=noise_model)
-    truth = truth_path_for(out)
-    write_npz_atomic(truth, truth_arrays(view, str(ctx.spec.file), ctx.scene_ids, ctx.support.z))
-    write_npz_atomic(out, frame_arrays(view))
+    if view.visible_pixels == 0:
+        raise InputError(f"{out}: the object is not visible in the rendered view (no object pixel with a depth return "
+                         f"from the camera at {view.camera.distance:.3g} m, elevation {view.camera.elevation_deg:.3g}°, "
+                         f"azimuth {view.camera.azimuth_deg:.3g}°); check the camera options and the object's size")
+    arrays = {truth: truth_arrays(view, str(ctx.spec.file), ctx.scene_ids, ctx.support.z), out: frame_arrays(view)}
+    with all_or_nothing():  # the frame and its truth, or neither
+        for path, data in arrays.items():
+            write_npz_atomic(path, data)
     return SynthResult(out, truth, category, int(seed), view.T_world_object, view.keypoints_world, view.camera, view.visible_pixels)

@@ -1,7 +1,9 @@
 """The object to put in a synthetic scene: a procedural instance, or a user's mesh (+ keypoints).
 
-A user mesh (OBJ/PLY/STL, metres) is validated by :func:`kpamctl.geometry.mesh_pieces.load_mesh`
-and assumed to be upright in its own frame (z up). It is placed with its lowest point on the table
+A user mesh (OBJ/PLY/STL, metres) is validated by :func:`kpamctl.geometry.mesh_pieces.load_mesh`,
+must be of a plausible size for the category (:func:`kpamctl.object_model.size_problem`: a mesh
+in the wrong units renders as a speck or fills the scene) and is assumed to be upright in its own
+frame (z up). It is placed with its lowest point on the table
 and the centre of its x–y bounding box as the placement point (``base_offset``). Its keypoints,
 if given, are a JSON object ``{name: [x, y, z]}`` in the mesh's frame (metres) with names from
 the category (a subset is allowed). A user mesh has no capped envelope: the mesh itself is used.
@@ -21,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from kpamctl.category import CATEGORIES
-from kpamctl.errors import InputError
+from kpamctl.errors import GeometryError, InputError
+from kpamctl.limits import MAX_COORDINATE_M
 from kpamctl.synth.instance import make_instance
 from kpamctl.synth.mesh_utils import Mesh
 from kpamctl.transforms import translation
@@ -77,10 +80,12 @@ def load_keypoints_json(path: str | os.PathLike[str], category: str) -> dict[str
         ok = (
             isinstance(value, list)
             and len(value) == 3
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= MAX_COORDINATE_M
+                    for v in value)
         )
         if not ok:
-            raise InputError(f"{p}: keypoint {name!r} must be [x, y, z] (three finite numbers, metres), got {value!r}")
+            raise InputError(f"{p}: keypoint {name!r} must be [x, y, z] (three finite numbers within "
+                             f"±{MAX_COORDINATE_M:g} m), got {value!r}")
         out[name] = np.asarray(value, dtype=np.float64)
     return out
 
@@ -88,10 +93,15 @@ def load_keypoints_json(path: str | os.PathLike[str], category: str) -> dict[str
 def user_object(
     mesh_path: str | os.PathLike[str], category: str, seed: int, keypoints_json: str | os.PathLike[str] | None = None
 ) -> SynthObject:
-    """A user's mesh as the scene's object (GeometryError if the mesh is unusable)."""
+    """A user's mesh as the scene's object (GeometryError if the mesh is unusable or of a size
+    no object of ``category`` has)."""
     from kpamctl.geometry.mesh_pieces import load_mesh
+    from kpamctl.object_model import object_size, size_problem
 
     loaded = load_mesh(mesh_path)
+    problem = size_problem(category, object_size(loaded.vertices), smallest=True)
+    if problem:
+        raise GeometryError(f"{mesh_path}: the mesh {problem}")
     keypoints = load_keypoints_json(keypoints_json, category) if keypoints_json is not None else {}
     v = loaded.vertices
     lo, hi = v.min(axis=0), v.max(axis=0)
