@@ -15,6 +15,7 @@ from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from kpamctl.errors import InputError
 
@@ -161,3 +162,40 @@ def check_outputs(files: Mapping[str, str | Path | None], inputs: Iterable[str |
         for opt_b, b, _ in outs[i + 1:]:
             if _same(a, b):
                 raise InputError(f"{opt_a} and {opt_b} name the same path {a}; give each output its own")
+
+
+# ------------------------------------------------------------------------------ small JSON inputs
+
+
+def read_json(path: str | Path, what: str, max_bytes: int | None = None) -> Any:
+    """A small JSON file (keypoints, a dataset or trial record) as data: at most ``max_bytes``
+    (default MAX_DOCUMENT_BYTES, looked at before reading), UTF-8, no NaN or Infinity, nesting
+    Python can parse. InputError (exit 3) naming the file (and ``line:col`` for a syntax error)
+    otherwise; ``what`` names the kind of file."""
+    import json
+
+    from kpamctl.limits import MAX_DOCUMENT_BYTES
+
+    limit = MAX_DOCUMENT_BYTES if max_bytes is None else max_bytes
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            raw = f.read(limit + 1)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    if len(raw) > limit:
+        raise InputError(f"{path}: a {what} has at most {limit} bytes")
+
+    def refuse(literal: str) -> None:
+        raise ValueError(f"{literal} is not a number JSON allows")
+
+    try:
+        return json.loads(raw.decode("utf-8"), parse_constant=refuse)
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: the {what} is not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}:{exc.lineno}:{exc.colno}: invalid JSON in the {what}: {exc.msg}") from None
+    except ValueError as exc:  # NaN/Infinity, or an integer beyond Python's digit limit
+        raise InputError(f"{path}: invalid JSON in the {what}: {exc}") from None
+    except RecursionError:
+        raise InputError(f"{path}: the {what} nests too deeply to read") from None

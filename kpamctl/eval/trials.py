@@ -37,7 +37,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from kpamctl.errors import InputError, KpamError
-from kpamctl.fileio import write_atomic
+from kpamctl.fileio import read_json, write_atomic
 
 OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure")
 TRIAL_VERSION = 4
@@ -119,12 +119,15 @@ def _load_done(path: Path, config: dict[str, Any]) -> TrialResult | None:
     if not path.is_file():
         return None
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
+        data = read_json(path, "trial record")
+    except InputError:
         return None
-    if data.get("config") != config:
+    if not isinstance(data, dict) or data.get("config") != config:
+        return None  # another campaign's trial, or a damaged file: the trial runs again
+    try:
+        return TrialResult(**data)
+    except TypeError:
         return None
-    return TrialResult(**data)
 
 
 def _true_object_pair(p) -> bool:

@@ -8,7 +8,6 @@ arrays: ≈ 130 KB per sample (4 000 samples ≈ 0.5 GB).
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
+from kpamctl.fileio import read_json
 from kpamctl.perception.observation import observation_from_sample
 from kpamctl.perception.progress import ProgressBar
 from kpamctl.synth import GRID_N, VOXEL_SIZE, grid_origin
@@ -57,10 +57,9 @@ def read_manifest(data_dir: Path, category: str, splits: tuple[str, ...]) -> dic
     if not path.is_file():
         raise InputError(f"{data_dir}: not a dataset folder (no dataset.json); write one with "
                          f"`kpamctl synth-dataset --category {category} --split {splits[0]} -o {data_dir}`")
-    try:
-        manifest = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise InputError(f"{path}: unreadable ({exc})") from None
+    manifest = read_json(path, "dataset manifest")
+    if not isinstance(manifest, dict) or not isinstance(manifest.get("grid", {}), dict):
+        raise InputError(f"{path}: not a dataset manifest (a JSON object with format, category, split and grid)")
     if manifest.get("format") != SAMPLE_FORMAT:
         raise InputError(f"{path}: sample format {manifest.get('format')!r}, expected {SAMPLE_FORMAT!r}")
     if manifest.get("category") != category:

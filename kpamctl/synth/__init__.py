@@ -3,78 +3,86 @@ a headless RGBD renderer with a structured-light noise model, frames and trainin
 
 Entry points: :func:`synth_frame` (one ``frame.npz`` + ``frame.truth.npz``) and
 :func:`synth_dataset` (perception training samples). See ``docs/synthetic-world.md``.
-
-Names are imported on first use, so importing one submodule (``kpamctl.synth.splits``, say) does not load the renderer.
 """
 
-from __future__ import annotations
+from kpamctl.synth.camera import Camera, CameraOptions, sample_camera
+from kpamctl.synth.dataset import (
+    GRID_N,
+    VOXEL_SIZE,
+    DatasetResult,
+    default_spec,
+    grid_origin,
+    make_sample,
+    observation_frame,
+    synth_dataset,
+)
+from kpamctl.synth.frames import FRAME_KEYS, TRUTH_KEYS, SynthResult, synth_frame, truth_path_for
+from kpamctl.synth.instance import Instance, envelope_occupancy, grid_points, make_instance, solid_occupancy
+from kpamctl.synth.mug import MugParams, build_mug, make_mug, sample_mug_params
+from kpamctl.synth.noise import DEFAULT_NOISE, NoiseModel, apply_depth_noise, apply_rgb_noise
+from kpamctl.synth.objects import SynthObject, load_keypoints_json, procedural_object, user_object
+from kpamctl.synth.render import Renderer, RenderObject, RenderResult
+from kpamctl.synth.scene_meshes import ScenePart, scene_parts
+from kpamctl.synth.scene_sampler import Placement, Support, find_support, place_object
+from kpamctl.synth.shoe import ShoeParams, build_shoe, make_shoe, sample_shoe_params
+from kpamctl.synth.splits import SPLITS, SeedRange, seed_range, split_of_seed, split_seeds
+from kpamctl.synth.world import OBJECT_ID, SceneContext, SynthView, scene_context, synth_view
 
-import importlib
-from typing import Any
-
-_EXPORTS = {
-    "Camera": "camera",
-    "CameraOptions": "camera",
-    "sample_camera": "camera",
-    "DatasetResult": "dataset",
-    "GRID_N": "dataset",
-    "VOXEL_SIZE": "dataset",
-    "default_spec": "dataset",
-    "grid_origin": "dataset",
-    "make_sample": "dataset",
-    "observation_frame": "dataset",
-    "synth_dataset": "dataset",
-    "FRAME_KEYS": "frames",
-    "SynthResult": "frames",
-    "TRUTH_KEYS": "frames",
-    "synth_frame": "frames",
-    "truth_path_for": "frames",
-    "Instance": "instance",
-    "envelope_occupancy": "instance",
-    "grid_points": "instance",
-    "make_instance": "instance",
-    "solid_occupancy": "instance",
-    "MugParams": "mug",
-    "build_mug": "mug",
-    "make_mug": "mug",
-    "sample_mug_params": "mug",
-    "DEFAULT_NOISE": "noise",
-    "NoiseModel": "noise",
-    "apply_depth_noise": "noise",
-    "apply_rgb_noise": "noise",
-    "SynthObject": "objects",
-    "load_keypoints_json": "objects",
-    "procedural_object": "objects",
-    "user_object": "objects",
-    "RenderObject": "render",
-    "RenderResult": "render",
-    "Renderer": "render",
-    "ScenePart": "scene_meshes",
-    "scene_parts": "scene_meshes",
-    "Placement": "scene_sampler",
-    "Support": "scene_sampler",
-    "find_support": "scene_sampler",
-    "place_object": "scene_sampler",
-    "ShoeParams": "shoe",
-    "build_shoe": "shoe",
-    "make_shoe": "shoe",
-    "sample_shoe_params": "shoe",
-    "SPLITS": "splits",
-    "SeedRange": "splits",
-    "seed_range": "splits",
-    "split_of_seed": "splits",
-    "split_seeds": "splits",
-    "OBJECT_ID": "world",
-    "SceneContext": "world",
-    "SynthView": "world",
-    "scene_context": "world",
-    "synth_view": "world",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"kpamctl.synth.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module 'kpamctl.synth' has no attribute {name!r}")
+__all__ = [
+    "DEFAULT_NOISE",
+    "FRAME_KEYS",
+    "GRID_N",
+    "OBJECT_ID",
+    "SPLITS",
+    "TRUTH_KEYS",
+    "VOXEL_SIZE",
+    "Camera",
+    "CameraOptions",
+    "DatasetResult",
+    "Instance",
+    "MugParams",
+    "NoiseModel",
+    "Placement",
+    "RenderObject",
+    "RenderResult",
+    "Renderer",
+    "SceneContext",
+    "ScenePart",
+    "SeedRange",
+    "ShoeParams",
+    "Support",
+    "SynthObject",
+    "SynthResult",
+    "SynthView",
+    "apply_depth_noise",
+    "apply_rgb_noise",
+    "build_mug",
+    "build_shoe",
+    "default_spec",
+    "envelope_occupancy",
+    "find_support",
+    "grid_origin",
+    "grid_points",
+    "load_keypoints_json",
+    "make_instance",
+    "make_mug",
+    "make_sample",
+    "make_shoe",
+    "observation_frame",
+    "place_object",
+    "procedural_object",
+    "sample_camera",
+    "sample_mug_params",
+    "sample_shoe_params",
+    "scene_context",
+    "scene_parts",
+    "seed_range",
+    "solid_occupancy",
+    "split_of_seed",
+    "split_seeds",
+    "synth_dataset",
+    "synth_frame",
+    "synth_view",
+    "truth_path_for",
+    "user_object",
+]

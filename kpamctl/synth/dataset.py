@@ -45,7 +45,7 @@ import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
-from kpamctl.fileio import write_atomic
+from kpamctl.fileio import read_json, write_atomic
 from kpamctl.synth.instance import envelope_occupancy, make_instance, solid_occupancy
 from kpamctl.synth.mesh_utils import signed_volume, transform_points
 from kpamctl.npz_io import TEMP_GLOB, write_npz_atomic
@@ -240,11 +240,11 @@ def _manifest(category: str, split: str, spec: Path) -> dict[str, Any]:
 def _check_manifest(path: Path, manifest: dict[str, Any]) -> None:
     if path.is_file():
         try:
-            old = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError):
+            old = read_json(path, "dataset manifest")
+        except InputError:
             old = None
         keys = ("format", "category", "split", "grid")
-        if old is None or any(old.get(k) != manifest[k] for k in keys):
+        if not isinstance(old, dict) or any(old.get(k) != manifest[k] for k in keys):
             raise InputError(
                 f"{path}: this folder holds a different dataset (format, category, split or grid differ); "
                 "use another out_dir"

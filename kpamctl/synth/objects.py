@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import colorsys
 import hashlib
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -24,7 +23,8 @@ import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import GeometryError, InputError
-from kpamctl.limits import MAX_COORDINATE_M
+from kpamctl.fileio import read_json
+from kpamctl.limits import MAX_COORDINATE_M, MAX_SPEC_BYTES
 from kpamctl.synth.instance import make_instance
 from kpamctl.synth.mesh_utils import Mesh
 from kpamctl.transforms import translation
@@ -64,12 +64,7 @@ def load_keypoints_json(path: str | os.PathLike[str], category: str) -> dict[str
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: no such keypoints file")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError(f"{p}: keypoints file is not UTF-8 text") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{p}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
+    data = read_json(p, "keypoints file", MAX_SPEC_BYTES)
     if not isinstance(data, dict):
         raise InputError(f"{p}: keypoints must be a JSON object {{name: [x, y, z]}}, got {type(data).__name__}")
     known = list(CATEGORIES[category].keypoints)
