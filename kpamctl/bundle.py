@@ -58,9 +58,9 @@ import numpy as np
 from kpamctl import __version__
 from kpamctl.errors import FrameError, GeometryError, InputError, PreflightError, SpecError
 from kpamctl.fileio import write_atomic
-from kpamctl.limits import (MAX_BUNDLE_MANIFEST_BYTES, MAX_BUNDLE_MEMBER_BYTES, MAX_BUNDLE_MEMBERS, MAX_BUNDLE_TOTAL_BYTES,
-                            MAX_COORDINATE_M, MAX_GRID_VOXELS, MAX_KNOTS, MAX_OBJECT_GRASPS, MAX_OBJECT_PIECES,
-                            VOXEL_SIZE_RANGE_M)
+from kpamctl.limits import MAX_BUNDLE_MANIFEST_BYTES, MAX_BUNDLE_MEMBER_BYTES, MAX_BUNDLE_MEMBERS, MAX_BUNDLE_TOTAL_BYTES, MAX_KNOTS
+from kpamctl.npz_io import NpzError, npy_array
+from kpamctl.object_model import object_from_npz, object_to_npz
 from kpamctl.spec.yamldoc import PathKey, format_path
 
 BUNDLE_FORMAT = "kpam-bundle-1"
@@ -69,188 +69,6 @@ IDENTICAL_TOL = 1e-9
 PERCEPTION_TOL = 1e-4
 """Metres: a rerun's keypoints within this of the recorded ones count as reproduced."""
 VERSION_PACKAGES = ("numpy", "scipy", "pin", "coal", "toppra", "qpsolvers", "clarabel", "torch")
-
-
-# ------------------------------------------------------------------------------ object models
-
-
-def object_to_npz(obj) -> bytes:
-    """The object model as .npz bytes, exactly (every field the planner reads)."""
-    names = list(obj.keypoints)
-    arrays: dict[str, Any] = {
-        "category": np.array(obj.category), "source": np.array(obj.source), "keypoint_names": np.array(names),
-        "keypoints": np.array([obj.keypoints[n] for n in names], dtype=float).reshape(-1, 3),
-        "confidence": np.array([obj.confidence.get(n, np.nan) for n in names], dtype=float),
-        "expected_error": np.array([obj.expected_error.get(n, np.nan) for n in names], dtype=float),
-        "grasps": np.array(obj.grasps, dtype=float).reshape(-1, 4, 4),
-        "piece_counts": np.array([len(p.vertices) for p in obj.pieces], dtype=np.int64),
-        "piece_vertices": np.vstack([p.vertices for p in obj.pieces]) if obj.pieces else np.zeros((0, 3)),
-        "piece_names": np.array([p.name for p in obj.pieces]),
-    }
-    if obj.shape_confidence is not None:
-        arrays["shape_confidence"] = np.array(obj.shape_confidence)
-    if obj.sole_top_z is not None:
-        arrays["sole_top_z"] = np.array(obj.sole_top_z)
-    for key, grid in (("occupancy", obj.occupancy), ("envelope", obj.envelope)):
-        if grid is not None:
-            arrays[key] = grid.occupancy
-            arrays[f"{key}_origin"] = grid.origin
-            arrays[f"{key}_voxel_size"] = np.array(grid.voxel_size)
-    if obj.mesh is not None:
-        arrays["mesh_vertices"], arrays["mesh_triangles"] = obj.mesh
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    return buf.getvalue()
-
-
-def _npy_array(raw: bytes, display: str) -> np.ndarray:
-    """An ``.npy`` array from its bytes, refused (InputError naming ``display``) unless it is a
-    plain numeric or text array whose header's shape fits in the bytes it comes with (a lying
-    header would allocate whatever it declares before a byte is read)."""
-    fp = io.BytesIO(raw)
-    try:
-        version = np.lib.format.read_magic(fp)
-        if version not in ((1, 0), (2, 0)):
-            raise InputError(f"{display}: .npy format version {version[0]}.{version[1]}; numpy writes 1.0 or 2.0")
-        read_header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, _, dtype = read_header(fp)
-    except (ValueError, OSError, SyntaxError, TypeError) as exc:
-        raise InputError(f"{display}: not a readable .npy array ({exc})") from None
-    if dtype.hasobject or dtype.kind not in "biufU":
-        raise InputError(f"{display}: arrays of dtype {dtype} are not read (numbers, booleans or text only)")
-    declared = math.prod(shape) * dtype.itemsize
-    if declared > len(raw) - fp.tell():
-        raise InputError(f"{display}: its header declares shape {tuple(shape)} ({declared} bytes) but it holds "
-                         f"{len(raw) - fp.tell()} bytes of data")
-    fp.seek(0)
-    try:
-        return np.load(fp, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InputError(f"{display}: not a readable .npy array ({exc})") from None
-
-
-def _npz_arrays(data: bytes, display: str) -> dict[str, np.ndarray]:
-    """The arrays of an ``.npz`` archive's bytes, each read by :func:`_npy_array`, the archive
-    bounded like a bundle (MAX_BUNDLE_MEMBERS arrays, MAX_BUNDLE_MEMBER_BYTES inflated in all)."""
-    try:
-        with zipfile.ZipFile(io.BytesIO(data)) as z:
-            infos = z.infolist()
-            if len(infos) > MAX_BUNDLE_MEMBERS:
-                raise InputError(f"{display}: {len(infos)} arrays, more than the {MAX_BUNDLE_MEMBERS} an archive may hold")
-            declared = sum(info.file_size for info in infos)
-            if declared > MAX_BUNDLE_MEMBER_BYTES:
-                raise InputError(f"{display}: its arrays inflate to {declared} bytes, more than the "
-                                 f"{_mib(MAX_BUNDLE_MEMBER_BYTES)} a bundle member may hold")
-            raw = {info.filename: _read_member(display, z, info, MAX_BUNDLE_MEMBER_BYTES) for info in infos}
-    except _ZIP_ERRORS as exc:
-        raise InputError(f"{display}: not a readable .npz archive ({exc})") from None
-    return {name.removesuffix(".npy"): _npy_array(b, f"{display}: array '{name.removesuffix('.npy')}'") for name, b in raw.items()}
-
-
-def _array(a: dict[str, np.ndarray], key: str, display: str, shape: tuple[int | None, ...], kinds: str,
-           *, finite: bool = False, coordinates: bool = False) -> np.ndarray:
-    """``a[key]`` checked: present, at most MAX_GRID_VOXELS values (as in an object file), of
-    ``shape`` (None: any length), dtype kind in ``kinds`` (an empty array may be of any kind),
-    ``finite`` values, ``coordinates`` within MAX_COORDINATE_M (metres) in magnitude. InputError
-    naming ``display`` and the array otherwise."""
-    if key not in a:
-        raise InputError(f"{display}: array '{key}' is missing")
-    x = a[key]
-    if x.size > MAX_GRID_VOXELS:
-        raise InputError(f"{display}: array '{key}' has {x.size} values (shape {x.shape}), more than the "
-                         f"{MAX_GRID_VOXELS} an array of an object model may have")
-    if x.ndim != len(shape) or any(want is not None and got != want for got, want in zip(x.shape, shape)):
-        want_text = "(" + ", ".join("n" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-        raise InputError(f"{display}: array '{key}' has shape {x.shape}, expected {want_text}")
-    if x.size and x.dtype.kind not in kinds:
-        raise InputError(f"{display}: array '{key}' has dtype {x.dtype}, expected {_KIND_WORDS[kinds]}")
-    if (finite or coordinates) and x.size and not np.isfinite(x).all():
-        raise InputError(f"{display}: array '{key}' has values that are not finite")
-    if coordinates and x.size and np.abs(x).max() > MAX_COORDINATE_M:
-        raise InputError(f"{display}: array '{key}' has a coordinate of {np.abs(x).max():.3g} m, more than the "
-                         f"{MAX_COORDINATE_M:g} m any position may be from the world origin")
-    return x
-
-
-_KIND_WORDS = {"U": "text", "f": "floats", "fiu": "numbers", "iu": "integers", "biu": "booleans or 0/1 integers"}
-"""What each set of numpy dtype kinds :func:`_array` takes is called in its messages."""
-
-
-def _grid_from(a: dict[str, np.ndarray], key: str, display: str):
-    """The OccupancyGrid stored under ``key`` (with ``key_origin`` and ``key_voxel_size``, its edge
-    within VOXEL_SIZE_RANGE_M), at most MAX_GRID_VOXELS cells; None when the archive has none."""
-    from kpamctl.geometry.voxels import OccupancyGrid
-
-    if key not in a:
-        return None
-    occ = _array(a, key, display, (None, None, None), "biu")
-    origin = _array(a, f"{key}_origin", display, (3,), "fiu", coordinates=True)
-    size = float(_array(a, f"{key}_voxel_size", display, (), "fiu", finite=True))
-    low, high = VOXEL_SIZE_RANGE_M
-    if not low <= size <= high:
-        raise InputError(f"{display}: array '{key}_voxel_size' is {size:g} m; a voxel edge is {low:g} to {high:g} m")
-    return OccupancyGrid(occ, origin.astype(float), size)
-
-
-def _mesh_from(a: dict[str, np.ndarray], display: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """The (vertices, triangles) mesh, triangles indexing the vertices; None when there is none."""
-    if "mesh_vertices" not in a and "mesh_triangles" not in a:
-        return None
-    vertices = _array(a, "mesh_vertices", display, (None, 3), "fiu", coordinates=True)
-    triangles = _array(a, "mesh_triangles", display, (None, 3), "iu")
-    if triangles.size and (triangles.min() < 0 or triangles.max() >= len(vertices)):
-        raise InputError(f"{display}: array 'mesh_triangles' indexes vertices outside 0…{len(vertices) - 1}")
-    return vertices, triangles
-
-
-def _pieces_from(a: dict[str, np.ndarray], display: str) -> list:
-    """The convex pieces (at most MAX_OBJECT_PIECES): ``piece_counts`` consecutive rows of
-    ``piece_vertices`` each."""
-    from kpamctl.geometry.convex import ConvexPiece
-
-    counts = _array(a, "piece_counts", display, (None,), "iu")
-    if len(counts) > MAX_OBJECT_PIECES:
-        raise InputError(f"{display}: array 'piece_counts' has {len(counts)} pieces, more than the {MAX_OBJECT_PIECES} "
-                         "an object model may have")
-    names = _array(a, "piece_names", display, (len(counts),), "U")
-    vertices = _array(a, "piece_vertices", display, (None, 3), "fiu", coordinates=True)
-    if counts.size and (counts.min() < 0 or int(counts.sum()) != len(vertices)):
-        raise InputError(f"{display}: array 'piece_counts' does not split the {len(vertices)} rows of 'piece_vertices'")
-    starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
-    return [ConvexPiece(vertices[starts[i]:starts[i + 1]].astype(float), name=str(name)) for i, name in enumerate(names)]
-
-
-def object_from_npz(data: bytes, display: str = "perception/object.npz"):
-    """The object model back from :func:`object_to_npz`'s bytes. InputError (exit 3) naming
-    ``display`` and the array when the bytes are not such a model: a missing array, a wrong shape
-    or dtype, values that are not finite, positions past MAX_COORDINATE_M (m), or past the limits
-    of an object file (MAX_GRID_VOXELS, MAX_OBJECT_PIECES, MAX_OBJECT_GRASPS, VOXEL_SIZE_RANGE_M)."""
-    from kpamctl.object_model import ObjectModel, _check_keypoints
-
-    a = _npz_arrays(data, display)
-    category = str(_array(a, "category", display, (), "U"))
-    names = [str(n) for n in _array(a, "keypoint_names", display, (None,), "U")]
-    n = len(names)
-    kp = _check_keypoints(Path(display), category, names, _array(a, "keypoints", display, (n, 3), "fiu", coordinates=True).astype(float))
-    conf, err = (_array(a, key, display, (n,), "f") for key in ("confidence", "expected_error"))
-    if np.isinf(conf).any() or np.isinf(err).any():
-        raise InputError(f"{display}: arrays 'confidence' and 'expected_error' hold finite values or NaN (none)")
-    grasps = _array(a, "grasps", display, (None, 4, 4), "fiu", finite=True)
-    if len(grasps) > MAX_OBJECT_GRASPS:
-        raise InputError(f"{display}: array 'grasps' has {len(grasps)} grasps, more than the {MAX_OBJECT_GRASPS} an object may list")
-    if grasps.size and np.abs(grasps[:, :3, 3]).max() > MAX_COORDINATE_M:
-        raise InputError(f"{display}: array 'grasps' places a grasp more than {MAX_COORDINATE_M:g} m away")
-    optional = {key: float(_array(a, key, display, (), "fiu", finite=True)) if key in a else None
-                for key in ("shape_confidence", "sole_top_z")}
-    try:
-        return ObjectModel(category, kp, _pieces_from(a, display), {k: float(c) for k, c in zip(names, conf) if np.isfinite(c)},
-                           [g.astype(float) for g in grasps], _grid_from(a, "occupancy", display), _mesh_from(a, display),
-                           str(_array(a, "source", display, (), "U")),
-                           expected_error={k: float(e) for k, e in zip(names, err) if np.isfinite(e)},
-                           envelope=_grid_from(a, "envelope", display), shape_confidence=optional["shape_confidence"],
-                           sole_top_z=optional["sole_top_z"])
-    except GeometryError as exc:
-        raise InputError(f"{display}: {exc}") from None
 
 
 # ------------------------------------------------------------------------------ writing
@@ -698,7 +516,10 @@ def _recorded_trajectory(path: Path, files: dict[str, bytes]) -> dict[str, Any]:
 def _seed_rows(path: Path, files: dict[str, bytes]) -> np.ndarray:
     """seeds/seed.npy: 2 to MAX_KNOTS finite joint rows (rad)."""
     display = f"{path}!{SEED_MEMBER}"
-    seed = _npy_array(files[SEED_MEMBER], display)
+    try:
+        seed = npy_array(files[SEED_MEMBER])
+    except NpzError as exc:
+        raise InputError(f"{display}: {exc}") from None
     if seed.ndim != 2 or not 2 <= len(seed) <= MAX_KNOTS or seed.dtype.kind not in "fiu" or not np.isfinite(seed).all():
         raise InputError(f"{display}: must be 2 to {MAX_KNOTS} rows of finite joint positions, got shape {seed.shape} "
                          f"of {seed.dtype}")

@@ -123,3 +123,18 @@ def npz_read(path: str | os.PathLike[str], keys: Iterable[str]) -> dict[str, np.
             return {key: f[f"{key}.npy"] for key in keys if f"{key}.npy" in names}
     except (*_ARCHIVE_ERRORS, OSError) as exc:
         raise NpzError(f"not a readable .npz archive ({exc})") from None
+
+
+def npy_array(raw: bytes) -> np.ndarray:
+    """The array of an ``.npy`` file's bytes, read only when its header declares no more data than
+    the bytes hold (a lying header would allocate whatever it declares); NpzError otherwise."""
+    fh = io.BytesIO(raw)
+    head = npy_header(fh)
+    if head.nbytes > len(raw) - fh.tell():
+        raise NpzError(f"its header declares shape {head.shape} ({head.nbytes} bytes) but it holds "
+                       f"{len(raw) - fh.tell()} bytes of data")
+    fh.seek(0)
+    try:
+        return np.load(fh, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise NpzError(f"not a readable .npy array ({exc})") from None

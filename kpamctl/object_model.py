@@ -82,7 +82,7 @@ _MAX_ARRAY_BYTES = 8 * MAX_GRID_VOXELS
 """Bytes: the most data one array of an object file may hold (a full grid of 8-byte numbers)."""
 
 
-def _npz_fail(path: Path) -> Fail:
+def _npz_fail(path: Path | str) -> Fail:
     """Errors naming the file and the array (``FILE: array 'keypoints[2]': …``)."""
 
     def fail(field: PathKey, message: str) -> InputError:
@@ -157,6 +157,13 @@ def _check_keypoints(path: Path, category: str, names: list[str], xyz: np.ndarra
     if len(xyz) != len(names):
         raise fail(("keypoints",), f"has {len(xyz)} rows but keypoint_names has {len(names)} names")
     return _keypoints(fail, category, names, xyz, lambda i: ("keypoint_names", i), lambda i: ("keypoints", i))
+
+
+def _names(fail: Fail, field: PathKey, a: np.ndarray) -> list[str]:
+    """The names of a 1-D text array."""
+    if a.dtype.kind != "U" or a.ndim != 1:
+        raise fail(field, f"must be a list of names (1-D text), got shape {a.shape} of {a.dtype}")
+    return [str(n) for n in a]
 
 
 def _grasps(fail: Fail, field: PathKey, a) -> list[np.ndarray]:
@@ -278,29 +285,37 @@ def load_object(path: str | Path) -> ObjectModel:
     raise InputError(f"{path}: an object file is .json or .npz")
 
 
-def _npz_arrays(path: Path) -> dict[str, np.ndarray]:
-    """The arrays of :data:`_NPZ_KEYS` an ``object.npz`` has, each read only once its header shows
-    it within bounds (a grid within MAX_GRID_VOXELS cells, others within _MAX_ARRAY_BYTES)."""
+def _npz_arrays(path: Path, data: bytes | None = None, keys: tuple[str, ...] = None, grids: tuple[str, ...] = ("occupancy",),
+                display: str | None = None) -> dict[str, np.ndarray]:
+    """The arrays ``keys`` (default :data:`_NPZ_KEYS`) an ``.npz`` has — the file at ``path``, or
+    ``data`` (its bytes, named ``display``) — each read only once its header shows it within
+    bounds (``grids`` within MAX_GRID_VOXELS cells, every array within _MAX_ARRAY_BYTES)."""
     from kpamctl.npz_io import NpzError, npz_headers, npz_read
 
-    fail = _npz_fail(path)
+    keys = _NPZ_KEYS if keys is None else keys
+    name = display or str(path)
+    fail = _npz_fail(name)
+
+    def source():
+        return path if data is None else io.BytesIO(data)
+
     try:
-        headers = npz_headers(path)
+        headers = npz_headers(source())
     except NpzError as exc:
-        raise InputError(f"{path}: {exc}") from None
-    for key in _NPZ_KEYS:
+        raise InputError(f"{name}: {exc}") from None
+    for key in keys:
         head = headers.get(key)
         if head is None:
             continue
-        if key == "occupancy":
+        if key in grids:
             _grid_cells(fail, (key,), head.shape)
         if head.nbytes > _MAX_ARRAY_BYTES:
             raise fail((key,), f"declares shape {head.shape} of {head.dtype} ({head.nbytes} bytes), more than the "
                                f"{_MAX_ARRAY_BYTES} bytes an object file's array may hold")
     try:
-        return npz_read(path, [k for k in _NPZ_KEYS if k in headers])
+        return npz_read(source(), [k for k in keys if k in headers])
     except NpzError as exc:
-        raise InputError(f"{path}: {exc}") from None
+        raise InputError(f"{name}: {exc}") from None
 
 
 def _npz_mesh(fail: Fail, data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
@@ -326,10 +341,7 @@ def _load_npz(path: Path) -> ObjectModel:
         if key not in data:
             raise fail((key,), "missing")
     category = _category(fail, ("category",), _text(fail, ("category",), data["category"]))
-    raw_names = data["keypoint_names"]
-    if raw_names.dtype.kind != "U" or raw_names.ndim != 1:
-        raise fail(("keypoint_names",), f"must be a list of names (1-D text), got shape {raw_names.shape} of {raw_names.dtype}")
-    names = [str(n) for n in raw_names]
+    names = _names(fail, ("keypoint_names",), data["keypoint_names"])
     keypoints = _check_keypoints(path, category, names, data["keypoints"])
     if "occupancy" not in data:
         raise fail(("occupancy",), "missing: an .npz object needs an occupancy grid (occupancy, origin, voxel_size)")
@@ -399,6 +411,104 @@ def _load_json(path: Path) -> ObjectModel:
               else _json_mesh_pieces(fail, path, category, geometry["mesh"]))
     grasps = _grasps(fail, ("grasps",), np.array(data.get("grasps", []), dtype=float).reshape(-1, 4, 4))
     return ObjectModel(category, keypoints, pieces, {k: float(v) for k, v in confidence.items()}, grasps, grid, None, str(path))
+
+
+# ------------------------------------------------------------------------------ the exact archive form
+
+_ARCHIVE_KEYS = ("category", "source", "keypoint_names", "keypoints", "confidence", "expected_error", "grasps",
+                 "piece_counts", "piece_vertices", "piece_names", "shape_confidence", "sole_top_z",
+                 "occupancy", "occupancy_origin", "occupancy_voxel_size", "envelope", "envelope_origin",
+                 "envelope_voxel_size", "mesh_vertices", "mesh_triangles")
+"""The arrays of :func:`object_to_npz`: every field of an ObjectModel the planner reads."""
+
+
+def object_to_npz(obj: ObjectModel) -> bytes:
+    """The object model as .npz bytes, exactly (every field the planner reads; a bundle's
+    ``perception/object.npz``)."""
+    names = list(obj.keypoints)
+    arrays: dict[str, np.ndarray] = {
+        "category": np.array(obj.category), "source": np.array(obj.source), "keypoint_names": np.array(names),
+        "keypoints": np.array([obj.keypoints[n] for n in names], dtype=float).reshape(-1, 3),
+        "confidence": np.array([obj.confidence.get(n, np.nan) for n in names], dtype=float),
+        "expected_error": np.array([obj.expected_error.get(n, np.nan) for n in names], dtype=float),
+        "grasps": np.array(obj.grasps, dtype=float).reshape(-1, 4, 4),
+        "piece_counts": np.array([len(p.vertices) for p in obj.pieces], dtype=np.int64),
+        "piece_vertices": np.vstack([p.vertices for p in obj.pieces]) if obj.pieces else np.zeros((0, 3)),
+        "piece_names": np.array([p.name for p in obj.pieces]),
+    }
+    if obj.shape_confidence is not None:
+        arrays["shape_confidence"] = np.array(obj.shape_confidence)
+    if obj.sole_top_z is not None:
+        arrays["sole_top_z"] = np.array(obj.sole_top_z)
+    for key, grid in (("occupancy", obj.occupancy), ("envelope", obj.envelope)):
+        if grid is not None:
+            arrays[key] = grid.occupancy
+            arrays[f"{key}_origin"] = grid.origin
+            arrays[f"{key}_voxel_size"] = np.array(grid.voxel_size)
+    if obj.mesh is not None:
+        arrays["mesh_vertices"], arrays["mesh_triangles"] = obj.mesh
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def _per_keypoint(fail: Fail, key: str, a: np.ndarray, n: int) -> np.ndarray:
+    """One value per keypoint, each a finite non-negative number or NaN (none recorded)."""
+    values = np.asarray(a)
+    if values.dtype.kind not in "fiu" or values.shape != (n,):
+        raise fail((key,), f"must be {n} numbers, one per keypoint, got shape {values.shape} of {values.dtype}")
+    values = values.astype(float)
+    if np.isinf(values).any() or (values < 0).any():
+        raise fail((key,), "holds a value that is infinite or negative (NaN stands for none)")
+    return values
+
+
+def _archive_pieces(fail: Fail, a: dict[str, np.ndarray]) -> list[ConvexPiece]:
+    """The convex pieces: ``piece_counts`` consecutive rows of ``piece_vertices`` each, at most
+    MAX_OBJECT_PIECES."""
+    counts = np.asarray(a["piece_counts"])
+    if counts.dtype.kind not in "iu" or counts.ndim != 1:
+        raise fail(("piece_counts",), f"must be 1-D integer counts, got shape {counts.shape} of {counts.dtype}")
+    if len(counts) > MAX_OBJECT_PIECES:
+        raise fail(("piece_counts",), f"lists {len(counts)} pieces, more than the limit of {MAX_OBJECT_PIECES}")
+    names = _names(fail, ("piece_names",), a["piece_names"]) if len(counts) else []
+    vertices = _coordinates(fail, ("piece_vertices",), _numbers(fail, ("piece_vertices",), a["piece_vertices"], (None, 3)))
+    if len(names) != len(counts) or (counts.size and (counts.min() < 1 or int(counts.sum()) != len(vertices))):
+        raise fail(("piece_counts",), f"does not split the {len(vertices)} rows of 'piece_vertices' into the "
+                                      f"{len(names)} pieces of 'piece_names'")
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+    try:
+        return [ConvexPiece(vertices[starts[i]:starts[i + 1]], name=name) for i, name in enumerate(names)]
+    except GeometryError as exc:
+        raise fail(("piece_vertices",), str(exc)) from None
+
+
+def object_from_npz(data: bytes, display: str = "object.npz") -> ObjectModel:
+    """The object model back from :func:`object_to_npz`'s bytes, checked as an object file is
+    (:func:`load_object`); InputError (exit 3) naming ``display`` and the array otherwise."""
+    fail = _npz_fail(display)
+    a = _npz_arrays(Path(display), data, _ARCHIVE_KEYS, ("occupancy", "envelope"), display)
+    for key in ("category", "source", "keypoint_names", "keypoints", "confidence", "expected_error", "grasps",
+                "piece_counts", "piece_vertices", "piece_names"):
+        if key not in a:
+            raise fail((key,), "missing")
+    category = _category(fail, ("category",), _text(fail, ("category",), a["category"]))
+    names = _names(fail, ("keypoint_names",), a["keypoint_names"])
+    keypoints = _check_keypoints(display, category, names, a["keypoints"])
+    conf, err = (_per_keypoint(fail, key, a[key], len(names)) for key in ("confidence", "expected_error"))
+    _confidence(fail, lambda i: ("confidence", i), conf[np.isfinite(conf)])
+    grids = {key: _grid(fail, ((key,), (f"{key}_origin",), (f"{key}_voxel_size",)), category, a[key],
+                        a.get(f"{key}_origin"), a.get(f"{key}_voxel_size")) if key in a else None
+             for key in ("occupancy", "envelope")}
+    scalars = {key: float(_numbers(fail, (key,), a[key], ())) if key in a else None for key in ("shape_confidence", "sole_top_z")}
+    if scalars["shape_confidence"] is not None and not 0.0 < scalars["shape_confidence"] < 1.0:
+        raise fail(("shape_confidence",), f"{scalars['shape_confidence']:g} is not a probability between 0 and 1")
+    if scalars["sole_top_z"] is not None:
+        _coordinates(fail, ("sole_top_z",), np.array([scalars["sole_top_z"]]))
+    return ObjectModel(category, keypoints, _archive_pieces(fail, a), {k: float(c) for k, c in zip(names, conf) if np.isfinite(c)},
+                       _grasps(fail, ("grasps",), a["grasps"]), grids["occupancy"], _npz_mesh(fail, a),
+                       _text(fail, ("source",), a["source"]), expected_error={k: float(e) for k, e in zip(names, err) if np.isfinite(e)},
+                       envelope=grids["envelope"], shape_confidence=scalars["shape_confidence"], sole_top_z=scalars["sole_top_z"])
 
 
 def check_object_for_task(obj: ObjectModel, task: "TaskSpec") -> None:

@@ -15,6 +15,7 @@ import numpy as np
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.limits import MAX_COORDINATE_M, MAX_TRUTH_TRIANGLES, MAX_TRUTH_VOXELS
+from kpamctl.npz_io import NpzError, npz_headers, npz_read
 
 
 @dataclass(frozen=True)
@@ -66,17 +67,33 @@ def _rigid(path: Path, a: np.ndarray) -> np.ndarray:
     return T
 
 
+_KEYS = ("vertices", "triangles", "keypoint_names", "keypoints", "category", "support_z", "T_world_object")
+"""The arrays of a truth file the judges read; any other (instance parameters, ids) is left unread."""
+_MAX_ARRAY_BYTES = MAX_TRUTH_TRIANGLES * 3 * 8
+"""Bytes: the most one array of a truth file may hold (the triangles of the largest mesh read)."""
+
+
+def _arrays(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of :data:`_KEYS` the file has, each read once its header shows it within
+    _MAX_ARRAY_BYTES."""
+    try:
+        headers = npz_headers(path)
+        for key in _KEYS:
+            if key in headers and headers[key].nbytes > _MAX_ARRAY_BYTES:
+                raise _fail(path, key, f"declares shape {headers[key].shape} of {headers[key].dtype}, more than a "
+                                       f"truth file's array may hold ({_MAX_ARRAY_BYTES} bytes)")
+        return npz_read(path, [k for k in _KEYS if k in headers])
+    except NpzError as exc:
+        raise InputError(f"{path}: not a readable truth file (a .truth.npz written by kpamctl synth): {exc}") from None
+
+
 def read_truth_file(path: str | Path, *, require_pose: bool = False) -> TruthArrays:
     """Open and check a ``*.truth.npz``; InputError (exit 3) naming the file and the array otherwise.
     ``require_pose``: the object's own frame (``T_world_object``) must be there (physics needs it)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such truth file")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except Exception as exc:  # noqa: BLE001 - any unreadable archive is bad input
-        raise InputError(f"{path}: not a readable truth file (a .truth.npz written by kpamctl synth): {exc}") from None
+    data = _arrays(path)
     needed = ("vertices", "triangles", "keypoint_names", "keypoints", "category") + (("T_world_object",) if require_pose else ())
     for key in needed:
         if key not in data:

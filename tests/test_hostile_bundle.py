@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 
 import kpamctl.bundle as bundle_module
-from kpamctl.bundle import (BUNDLE_FORMAT, FRAME_TARGET, Bundle, _sha, _write_member, object_to_npz, read_bundle,
-                            replay_bundle, unsafe_name_reason)
+from kpamctl.bundle import BUNDLE_FORMAT, FRAME_TARGET, Bundle, _sha, _write_member, read_bundle, replay_bundle, unsafe_name_reason
 from kpamctl.errors import FrameError, InputError
+from kpamctl.object_model import object_to_npz
 from tests.conftest import REPO
 from tests.test_planner import mug_object
 
@@ -430,16 +430,16 @@ def _lying_npy(shape: tuple[int, ...]) -> bytes:
 
 @pytest.mark.parametrize(("change", "message"), [
     ("garbage", "perception/object.npz: not a readable .npz archive"),
-    ("missing keypoints", "perception/object.npz: array 'keypoints' is missing"),
-    ("nan keypoint", "perception/object.npz: array 'keypoints' has values that are not finite"),
-    ("far keypoint", "perception/object.npz: array 'keypoints' has a coordinate of 1e+06 m"),
-    ("keypoints shape", "perception/object.npz: array 'keypoints' has shape (3, 2), expected (3, 3)"),
-    ("lying header", "perception/object.npz: array 'keypoints': its header declares shape (1000000000000,)"),
-    ("pickled", "perception/object.npz: array 'keypoints': arrays of dtype object are not read"),
-    ("piece counts", "perception/object.npz: array 'piece_counts' does not split"),
-    ("grid voxel size", "perception/object.npz: array 'occupancy_voxel_size' is -0.01 m; a voxel edge is 0.0005 to 0.1 m"),
-    ("too many grasps", "perception/object.npz: array 'grasps' has 101 grasps, more than the 100"),
-    ("mesh index", "perception/object.npz: array 'mesh_triangles' indexes vertices outside 0…2"),
+    ("missing keypoints", "perception/object.npz: array 'keypoints': missing"),
+    ("nan keypoint", "perception/object.npz: array 'keypoints': holds NaN or infinite values"),
+    ("far keypoint", "perception/object.npz: array 'keypoints[0]': holds a coordinate of 1e+06 m"),
+    ("keypoints shape", "perception/object.npz: array 'keypoints': must be N×3 numbers, got shape (3, 2)"),
+    ("lying header", "perception/object.npz: array 'keypoints': declares shape (1000000000000,)"),
+    ("pickled", "perception/object.npz: array 'keypoints': arrays of Python objects (dtype object) are not read"),
+    ("piece counts", "perception/object.npz: array 'piece_counts': does not split"),
+    ("grid voxel size", "perception/object.npz: array 'occupancy_voxel_size': voxel size -0.01 m is outside 0.0005–0.1 m"),
+    ("too many grasps", "perception/object.npz: array 'grasps': lists 101 grasps, more than the limit of 100"),
+    ("mesh index", "perception/object.npz: array 'mesh_triangles': indexes vertices outside 0…2"),
 ])
 def test_a_recorded_object_model_that_plan_could_not_have_written(tmp_path, run_cli, members, object_npz, no_tempdir, change, message):
     a = _object_arrays(object_npz)
@@ -488,16 +488,20 @@ def _npy_object() -> bytes:
 
 
 def test_a_recorded_grid_past_the_limit(tmp_path, run_cli, members, monkeypatch, no_tempdir):
-    monkeypatch.setattr(bundle_module, "MAX_GRID_VOXELS", 2000)
+    import kpamctl.object_model as object_model
+
+    monkeypatch.setattr(object_model, "MAX_GRID_VOXELS", 2000)
     result = run_cli("replay", _write(tmp_path / "b.kpam.zip", members))
     assert result.code == 3, result.err
-    assert "array 'occupancy' has 32768 values (shape (32, 32, 32)), more than the 2000" in result.err, result.err
+    assert "array 'occupancy': occupancy grid 32×32×32 has 32768 cells, more than the limit of 2000" in result.err, result.err
 
 
 def test_recorded_pieces_past_the_limit(tmp_path, run_cli, members, monkeypatch, no_tempdir):
-    monkeypatch.setattr(bundle_module, "MAX_OBJECT_PIECES", 2)
+    import kpamctl.object_model as object_model
+
+    monkeypatch.setattr(object_model, "MAX_OBJECT_PIECES", 2)
     result = run_cli("replay", _write(tmp_path / "b.kpam.zip", members))
-    assert result.code == 3 and "array 'piece_counts' has" in result.err and "more than the 2 an object model" in result.err, result.err
+    assert result.code == 3 and "array 'piece_counts': lists" in result.err and "more than the limit of 2" in result.err, result.err
 
 
 @pytest.mark.parametrize(("seed", "message"), [

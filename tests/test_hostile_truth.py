@@ -79,3 +79,20 @@ def test_check_truth_with_a_broken_truth_file_is_exit_3(run_cli, tmp_path):
     result = run_cli("check", traj, "--truth", path)
     assert result.code == 3
     assert "'triangles'" in result.err and "internal error" not in result.err
+
+
+def test_a_truth_array_whose_header_lies_is_refused_unread(tmp_path):
+    import zipfile
+
+    path = tmp_path / "lie.truth.npz"
+    with zipfile.ZipFile(path, "w") as zf:
+        for key, value in _arrays().items():
+            if key != "vertices":
+                buf = io.BytesIO()
+                np.save(buf, value)
+                zf.writestr(f"{key}.npy", buf.getvalue())
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10 ** 10, 3)})
+        zf.writestr("vertices.npy", buf.getvalue())
+    with pytest.raises(InputError, match=r"'vertices' declares shape \(10000000000, 3\)"):
+        read_truth_file(path)

@@ -108,7 +108,7 @@ def test_the_wide_shoe_is_planned_on_its_confident_shape(wide_shoe):
 
 
 def test_bundles_keep_the_shape_confidence(wide_shoe):
-    from kpamctl.bundle import object_from_npz, object_to_npz
+    from kpamctl.object_model import object_from_npz, object_to_npz
 
     _, perception = wide_shoe
     for level in (None, 0.7):

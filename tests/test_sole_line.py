@@ -65,7 +65,7 @@ def test_grasps_whose_fingertips_end_just_under_the_sole_top_rank_last():
 
 
 def test_bundles_keep_the_sole_top():
-    from kpamctl.bundle import object_from_npz, object_to_npz
+    from kpamctl.object_model import object_from_npz, object_to_npz
     from kpamctl.object_model import ObjectModel
 
     grid = block_grid((0.04, 0.04, 0.04), vs=VS)
