@@ -193,7 +193,7 @@ def test_numpy_voxelisation_matches_the_truth_judges(case):
     from kpamctl.sim.voxelize import truth_grid
 
     _task, planned, _ = case
-    judge = load_truth(planned.truth_path).occupancy  # open3d's ray casting, as `kpamctl check --truth`
+    judge = load_truth(planned.truth_path).occupancy  # the shared voxeliser (kpamctl.geometry.solid), as `kpamctl check --truth`
     with np.load(planned.truth_path) as f:
         ours = truth_grid(f["vertices"], f["triangles"], float(f["support_z"]), judge.voxel_size)
     assert ours.shape == judge.shape and np.allclose(ours.origin, judge.origin)

@@ -11,33 +11,25 @@ from pathlib import Path
 import numpy as np
 
 from kpamctl.errors import InputError
-from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
+from kpamctl.geometry.solid import truth_occupancy
+from kpamctl.geometry.voxels import exact_pieces
 from kpamctl.object_model import ObjectModel
-from kpamctl.truth_file import read_truth_file, truth_grid_extent
+from kpamctl.truth_file import read_truth_file
 
 TRUTH_VOXEL = 0.0025  # m: the true mesh is voxelised this finely for the collision re-check
-OCCUPANCY_RAYS = 3  # ray-parity votes per voxel centre (odd: a majority decides)
 
 
 def load_truth(path: str | Path, voxel_size: float = TRUTH_VOXEL) -> ObjectModel:
     """The true object of a ``*.truth.npz``: keypoints (world) and the solid mesh voxelised on a
-    world-axis grid whose layers start at the support plane, as convex pieces."""
-    import open3d as o3d
+    world-axis grid whose layers start at the support plane, as convex pieces.
 
+    The voxels are :func:`kpamctl.geometry.solid.truth_occupancy`'s (a majority of x, y, z
+    ray-parity votes, centres within the mesh's bounds), the same ones ``kpamctl simulate`` gives
+    the simulated object (:func:`kpamctl.sim.true_object.load_true_object`)."""
     truth = read_truth_file(path)
     V, F = truth.vertices, truth.triangles.astype(np.uint32)
-    lo, n = truth_grid_extent(truth, voxel_size)
-    idx = np.stack(np.meshgrid(*(np.arange(k) for k in n), indexing="ij"), axis=-1).reshape(-1, 3)
-    centres = (lo + (idx + 0.5) * voxel_size).astype(np.float32)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F))
-    # inside by a majority of OCCUPANCY_RAYS ray-parity votes, and within the mesh's bounds: one
-    # ray grazing a flat sole's edge miscounts, and marked a stray voxel under the support plane
-    # (a resting shoe then "collided" with the table by one voxel)
-    votes = scene.compute_occupancy(o3d.core.Tensor(centres), nsamples=OCCUPANCY_RAYS).numpy() > 0.5
-    inside = votes & np.all((centres >= V.min(axis=0)) & (centres <= V.max(axis=0)), axis=1)
-    grid = OccupancyGrid(inside.reshape(tuple(n)), lo, voxel_size)
-    if not inside.any():
+    grid = truth_occupancy(truth, voxel_size)
+    if not grid.occupancy.any():
         raise InputError(f"{truth.path}: the true mesh encloses no volume at {voxel_size * 1000:g} mm")
     keypoints = {name: truth.keypoints[i].copy() for i, name in enumerate(truth.keypoint_names)}
     pieces = exact_pieces(grid)  # judge the truth as it is

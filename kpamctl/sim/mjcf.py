@@ -6,6 +6,10 @@
   rotor armature; bodies are gravity-compensated, as a real arm controller does. The gripper's
   finger joints (``RobotModel.gripper``) are prismatic joints under position actuators limited to
   the grip force. The robot does not collide with itself (the planner already kept it apart).
+- **Contacts**: :mod:`kpamctl.sim.contact_model` (``ContactModel``): the finger geoms are the
+  pads (priority 1, condim 4, μ and the torsional coefficient of the pad's contact patch at the grip
+  force); solver options (elliptic cones, impratio, noslip) and contact softness from it too.
+  :func:`build_gripper_rig` exports the gripper alone with a free object, for calibration.
 - **Scene**: every primitive of every scene object (``kpamctl.scene``), static in the world; a mesh
   scene object becomes its cached voxel pieces, as for the planner.
 - **Object**: a free body at the truth's start pose with its collision boxes (hidden in pictures),
@@ -30,6 +34,7 @@ from kpamctl.errors import GeometryError, InputError
 from kpamctl.robot.collision import _origin, fuse_capsules, parse_collision_elements, read_urdf
 from kpamctl.robot.model import RobotModel
 from kpamctl.scene.base import Primitive
+from kpamctl.sim.contact_model import ContactModel
 from kpamctl.sim.true_object import TrueObject
 from kpamctl.spec.model import TaskSpec
 
@@ -57,26 +62,15 @@ FINGER_ARMATURE = 0.1
 """Reflected drive inertia of a finger (kg)."""
 DEFAULT_GRIP_FORCE = 40.0
 """Clamping force (N) of the gripper, a common WSG 50 setting (its maximum is 80 N)."""
-CONTACT_TIMECONST = 0.004
-"""Contact time constant (s), twice the default step: stiff enough that 80 N of grip sinks a
-finger 0.1 mm into a 4 mm mug wall (MuJoCo's default 0.02 s lets it through the wall)."""
-CONTACT_SOLIMP = (0.95, 0.99, 0.001)
-"""Contact impedance from 0.95 to 0.99 over the first millimetre of penetration."""
+CONTACT_TIMECONST = ContactModel().timeconst
+"""Contact time constant (s); its argument is :attr:`kpamctl.sim.contact_model.ContactModel.timeconst`."""
+CONTACT_SOLIMP = ContactModel().solimp
+"""Contact impedance; :attr:`kpamctl.sim.contact_model.ContactModel.solimp`."""
 GRIP_OVERSHOOT = 0.02
 """A gripping finger is commanded this far (m) past fully closed, so it presses at its force limit."""
 
-
-@dataclass(frozen=True)
-class Contacts:
-    """Sliding friction coefficients. Two geoms' contact takes the larger of their coefficients,
-    except that the finger pads' coefficient is the grip's (the pads have contact priority)."""
-
-    finger: float = 1.0
-    """Finger pads against anything (rubber on ceramic)."""
-    object: float = 0.6
-    """The object against the scene."""
-    scene: float = 0.6
-    """Scene surfaces and robot links other than the fingers."""
+Contacts = ContactModel
+"""The contact model (friction coefficients and the rest): :mod:`kpamctl.sim.contact_model`."""
 
 
 @dataclass(frozen=True)
@@ -245,10 +239,12 @@ def _inertial(body: ET.Element, link: ET.Element, where: Path) -> None:
 
 
 def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, robot: RobotModel,
-                friction: Contacts, grip_force: float | None, equality: ET.Element) -> tuple[GripperDrive, str, tuple[str, ...]]:
+                friction: ContactModel, grip_force: float | None, equality: ET.Element, *,
+                root_link: str | None = None, T_world_root: np.ndarray | None = None) -> tuple[GripperDrive, str, tuple[str, ...]]:
     """Bodies, joints, geoms and actuators of the robot under ``world``; returns the gripper drive,
     the tool-frame site and the finger geoms. ``grip_force`` (N): None for DEFAULT_GRIP_FORCE,
-    capped by the URDF's finger effort."""
+    capped by the URDF's finger effort. ``root_link``: export only the subtree from this link,
+    fixed at ``T_world_root`` (the gripper alone, for calibration); default the whole robot."""
     where = Path(robot.urdf_path)
     _text, root = read_urdf(where)
     links = {link.get("name"): link for link in root.findall("link")}
@@ -278,8 +274,15 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
         ee_link = j.find("child").get("link")
     finger_geoms: list[str] = []
     fingers: list[FingerJoint] = []
-    efforts: list[float] = []
     limits: list[tuple[float, float]] = []
+    efforts = []
+    for j in joints:
+        lim = j.find("limit")
+        if j.get("name") in ratios and lim is not None:
+            efforts.append(float(lim.get("effort", "0")))
+    cap = min((e for e in efforts if e > 0), default=DEFAULT_GRIP_FORCE * 2)
+    force = min(DEFAULT_GRIP_FORCE if grip_force is None else grip_force, cap)
+    pad_friction = _f(friction.pad_friction(force))
 
     def add_link(parent_el: ET.Element, lname: str, T_parent: np.ndarray, joint: ET.Element | None, finger: bool) -> None:
         body = _sub(parent_el, "body", name=lname)
@@ -304,7 +307,6 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
                 j_el.set("armature", _f(FINGER_ARMATURE))
                 j_el.set("damping", _f(FINGER_DAMPING))
                 fingers.append(FingerJoint(jname, ratios[jname].ratio, ratios[jname].offset))
-                efforts.append(effort)
                 limits.append((lo, hi))
             elif jname in arm:
                 j_el.set("armature", _f(ARM_ARMATURE))
@@ -316,9 +318,11 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
             # a locked joint stays at its default (0): no actuator, held by its range
         for spec in pieces.get(lname, []):
             name = f"robot/{spec.name}"
-            attrs = dict(_ROBOT, friction=_f(friction.finger if finger else friction.scene), rgba="0.75 0.55 0.2 1" if finger else "0.85 0.85 0.87 1")
-            if finger:
-                attrs["priority"] = "1"  # a pad's friction decides its contacts (not the larger of the two)
+            attrs = dict(_ROBOT, friction=pad_friction if finger else _f(friction.scene),
+                         rgba="0.75 0.55 0.2 1" if finger else "0.85 0.85 0.87 1")
+            if finger:  # a pad's condim and friction triplet decide its contacts (not the larger of the two)
+                attrs["priority"] = "1"
+                attrs["condim"] = str(friction.pad_condim)
             vertices = spec.params if spec.kind == "convex" else None
             _primitive_geoms(body, asset, name, spec.kind, spec.params, spec.T_link_piece, vertices, attrs)
             if finger:
@@ -330,7 +334,12 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
             add_link(body, child, _origin(child_joint, f"joint {child_joint.get('name')!r}", where), child_joint,
                      finger or child in finger_links)
 
-    add_link(world, roots[0], np.eye(4), None, False)
+    if root_link is None:
+        add_link(world, roots[0], np.eye(4), None, False)
+    else:
+        if root_link not in links:
+            raise GeometryError(f"{where}: no link {root_link!r}")
+        add_link(world, root_link, np.eye(4) if T_world_root is None else T_world_root, None, root_link in finger_links)
     if not fingers:
         raise GeometryError(f"{where}: none of the gripper joints {sorted(ratios)} is a prismatic or revolute joint")
     order = {gj.name: i for i, gj in enumerate(gripper.joints)}
@@ -340,8 +349,6 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
         k = f.ratio / f0.ratio
         _sub(equality, "joint", joint1=f.joint, joint2=f0.joint, polycoef=_f([f.offset - k * f0.offset, k, 0, 0, 0]))
     lever = sum(f.ratio for f in fingers) / f0.ratio  # actuator force per newton of clamping force
-    cap = min((e for e in efforts if e > 0), default=DEFAULT_GRIP_FORCE * 2)
-    force = min(DEFAULT_GRIP_FORCE if grip_force is None else grip_force, cap)
     lo, hi = limits[0]
     _sub(actuators, "position", name="gripper", joint=f0.joint, kp=_f(FINGER_STIFFNESS * lever),
          forcerange=_f([-force * lever, force * lever]), ctrlrange=_f([lo - GRIP_OVERSHOOT, hi]))
@@ -352,34 +359,29 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
 # the whole scene
 
 
-def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep: float = 0.002,
-                friction: Contacts = Contacts(), grip_force: float | None = None, visual: bool = True) -> SimScene:
-    """The MJCF scene of ``task`` with ``robot`` and the true object ``obj`` at its start pose;
-    ``grip_force``: the gripper's clamping force (N), default DEFAULT_GRIP_FORCE; ``visual``:
-    include the true mesh for pictures (it has no effect on the physics)."""
-    root = ET.Element("mujoco", model=f"kpamctl {task.task}")
+def _header(model_name: str, timestep: float, contact: ContactModel) -> tuple[ET.Element, ET.Element, ET.Element, ET.Element, ET.Element]:
+    """The MJCF root with the solver options and contact defaults of ``contact``; returns the root,
+    asset, worldbody, actuator and equality elements."""
+    root = ET.Element("mujoco", model=model_name)
     _sub(root, "compiler", angle="radian", autolimits="true", inertiafromgeom="auto")
-    _sub(root, "option", timestep=_f(timestep), integrator="implicitfast", cone="elliptic", impratio="10")
+    _sub(root, "option", timestep=_f(timestep), integrator="implicitfast", cone=contact.cone,
+         impratio=_f(contact.impratio), noslip_iterations=str(int(contact.noslip_iterations)))
     default = _sub(root, "default")
-    _sub(default, "geom", solref=_f([CONTACT_TIMECONST, 1.0]), solimp=_f(CONTACT_SOLIMP))
-    _sub(default, "joint", solreflimit=_f([CONTACT_TIMECONST, 1.0]))
-    _sub(default, "equality", solref=_f([CONTACT_TIMECONST, 1.0]))
+    _sub(default, "geom", solref=_f([contact.timeconst, 1.0]), solimp=_f(contact.solimp))
+    _sub(default, "joint", solreflimit=_f([contact.timeconst, 1.0]))
+    _sub(default, "equality", solref=_f([contact.timeconst, 1.0]))
     visual = _sub(root, "visual")
     _sub(visual, "global", offwidth="1280", offheight="960")
     _sub(visual, "headlight", ambient="0.35 0.35 0.35", diffuse="0.5 0.5 0.5")
     asset = _sub(root, "asset")
     world = _sub(root, "worldbody")
     _sub(world, "light", name="sun", directional="true", pos="0 0 3", dir="-0.3 0.2 -1", diffuse="0.6 0.6 0.6")
-    actuators = _sub(root, "actuator")
-    equality = _sub(root, "equality")
+    return root, asset, world, _sub(root, "actuator"), _sub(root, "equality")
 
-    scene_attrs = dict(_SCENE, friction=_f(friction.scene), rgba="0.55 0.6 0.68 1")
-    for name, sobj in task.scene.items():
-        for prim in sobj.kind.primitives():
-            _scene_primitive(world, asset, name, prim, sobj.T_world_object, task.file.parent, scene_attrs)
 
-    gripper, ee_site, finger_geoms = _robot_tree(world, asset, actuators, robot, friction, grip_force, equality)
-
+def _object_body(world: ET.Element, asset: ET.Element, obj: TrueObject, contact: ContactModel, visual: bool) -> None:
+    """The true object as a free body ``object``: its collision boxes with its mass spread uniformly
+    over them, and (``visual``) the true mesh as a massless visual."""
     body = _sub(world, "body", name="object")
     _place(body, obj.T_world_object)
     _sub(body, "freejoint", name="object")
@@ -389,7 +391,7 @@ def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep:
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = R, c
         g = _sub(body, "geom", name=f"object/box{i}", type="box", size=_f(h), density=_f(density),
-                 friction=_f(friction.object), group="3", rgba="0.8 0.3 0.3 1", **_OBJECT)
+                 friction=_f(contact.object), group="3", rgba="0.8 0.3 0.3 1", **_OBJECT)
         _place(g, T)
     if visual:
         _sub(asset, "mesh", name="object_visual", vertex=_f(obj.vertices.ravel()), face=" ".join(map(str, obj.triangles.ravel())))
@@ -398,5 +400,47 @@ def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep:
         for g in body.findall("geom"):
             g.set("group", "2")
 
+
+def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep: float = 0.002,
+                friction: ContactModel = ContactModel(), grip_force: float | None = None, visual: bool = True) -> SimScene:
+    """The MJCF scene of ``task`` with ``robot`` and the true object ``obj`` at its start pose;
+    ``friction``: the contact model (:mod:`kpamctl.sim.contact_model`); ``grip_force``: the
+    gripper's clamping force (N), default DEFAULT_GRIP_FORCE; ``visual``: include the true mesh for
+    pictures (it has no effect on the physics)."""
+    root, asset, world, actuators, equality = _header(f"kpamctl {task.task}", timestep, friction)
+
+    scene_attrs = dict(_SCENE, friction=_f(friction.scene), rgba="0.55 0.6 0.68 1")
+    for name, sobj in task.scene.items():
+        for prim in sobj.kind.primitives():
+            _scene_primitive(world, asset, name, prim, sobj.T_world_object, task.file.parent, scene_attrs)
+
+    gripper, ee_site, finger_geoms = _robot_tree(world, asset, actuators, robot, friction, grip_force, equality)
+
+    _object_body(world, asset, obj, friction, visual)
+
     ET.indent(root)
     return SimScene(ET.tostring(root, encoding="unicode"), tuple(robot.joint_names), gripper, ee_site, "object", finger_geoms)
+
+
+def gripper_link(robot: RobotModel) -> str:
+    """The link the gripper's finger joints hang from (the WSG 50's body)."""
+    _text, root = read_urdf(Path(robot.urdf_path))
+    names = {gj.name for gj in (robot.gripper.joints if robot.gripper else ())}
+    parents = {j.find("parent").get("link") for j in root.findall("joint") if j.get("name") in names}
+    if len(parents) != 1:
+        raise GeometryError(f"{robot.urdf_path}: the finger joints hang from {sorted(parents)}, not one link")
+    return parents.pop()
+
+
+def build_gripper_rig(robot: RobotModel, obj: TrueObject, T_world_gripper: np.ndarray, *, timestep: float = 0.001,
+                      friction: ContactModel = ContactModel(), grip_force: float | None = None) -> SimScene:
+    """The robot's gripper alone, exported as in :func:`build_scene` (same finger bodies, pads,
+    coupling, drive and contact model) from :func:`gripper_link` down, fixed in the world at
+    ``T_world_gripper``, with the free object ``obj`` and no scene: the calibration rig of
+    ``tests/test_physics_calibration.py``."""
+    root, asset, world, actuators, equality = _header("kpamctl gripper rig", timestep, friction)
+    gripper, ee_site, finger_geoms = _robot_tree(world, asset, actuators, robot, friction, grip_force, equality,
+                                                 root_link=gripper_link(robot), T_world_root=T_world_gripper)
+    _object_body(world, asset, obj, friction, False)
+    ET.indent(root)
+    return SimScene(ET.tostring(root, encoding="unicode"), (), gripper, ee_site, "object", finger_geoms)

@@ -56,6 +56,8 @@ class SimOptions:
     grip_force: float | None = None
     """Clamping force of the gripper (N); None: ``kpamctl.sim.mjcf.DEFAULT_GRIP_FORCE`` (40 N)."""
     friction: Contacts = field(default_factory=Contacts)
+    """The contact model (``kpamctl.sim.contact_model.ContactModel``): friction, pad condim and
+    torsion, cones, impratio, noslip, contact softness; each value's source in docs/physics.md."""
     object_mass: float | None = None
     """Object mass (kg); None: by category (mug 0.3 kg)."""
     min_settle_s: float = 0.3
@@ -174,12 +176,16 @@ def mujoco_warnings() -> Iterator[list[str]]:
 
 
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-             mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
-"""MuJoCo's warnings of a state gone non-finite or huge (it then resets the state and goes on)."""
+             mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL,
+             mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL)
+"""MuJoCo's warnings of a state gone non-finite or huge (it then resets the state and goes on), or
+of contacts or constraint rows dropped for want of memory (an object then falls through what it
+rests on): either way the run no longer shows what the plan does."""
 
 
 def _went_unstable(data) -> bool:
-    """Whether MuJoCo found a non-finite or huge position, velocity, acceleration or control."""
+    """Whether MuJoCo found a non-finite or huge position, velocity, acceleration or control, or
+    dropped contacts or constraints (see :data:`_UNSTABLE`)."""
     return any(data.warning[int(w)].number > 0 for w in _UNSTABLE)
 
 

@@ -3,8 +3,9 @@ own frame, where it starts, its keypoints, and a plausible mass.
 
 The truth file's mesh is in the world at rest; its object frame is ``T_world_object`` (the mug's
 bottom centre, z up). The collision geometry is the project's exact voxel box cover of the true
-solid at 2.5 mm — the grid and cover ``kpamctl.eval.truth.load_truth`` builds for ``kpamctl check
---truth``, voxelised in numpy (:mod:`kpamctl.sim.voxelize`) — not a CoACD decomposition: CoACD takes 47–67 s on a procedural mug on this machine
+solid at 2.5 mm — the very voxels ``kpamctl.eval.truth.load_truth`` gives ``kpamctl check --truth``
+(both call :func:`kpamctl.geometry.solid.truth_occupancy`), so its lowest layer starts on the
+support plane — not a CoACD decomposition: CoACD takes 47–67 s on a procedural mug on this machine
 (measured, docs/physics.md), the box cover 0.1 s, and boxes are MuJoCo's cheapest exact collision
 primitive. Only evaluation opens truth files.
 """
@@ -18,9 +19,9 @@ import numpy as np
 
 from kpamctl.errors import InputError
 from kpamctl.eval.truth import TRUTH_VOXEL
+from kpamctl.geometry.solid import truth_occupancy
 from kpamctl.geometry.voxels import exact_pieces
-from kpamctl.sim.voxelize import truth_grid
-from kpamctl.truth_file import read_truth_file, truth_grid_extent
+from kpamctl.truth_file import read_truth_file
 
 MASS_KG: dict[str, float] = {"mug": 0.30, "shoe": 0.40}
 """Default mass (kg) of a category's instances: a ceramic mug, a light shoe."""
@@ -60,17 +61,16 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
     """The true object of a ``*.truth.npz`` ready for physics; ``mass`` (kg) defaults by category.
 
     Reads the keys ``kpamctl.eval.truth.load_truth`` reads plus ``T_world_object``, and covers the
-    true solid at ``voxel`` (m) exactly as it does (numpy ray parity, :mod:`kpamctl.sim.voxelize`).
+    true solid at ``voxel`` (m) with the same voxels (:func:`kpamctl.geometry.solid.truth_occupancy`).
     Raises :class:`InputError` (exit 3), naming the file, for an unreadable or incomplete truth file.
     """
     truth = read_truth_file(path, require_pose=True)
     T, V, F, category = truth.T_world_object, truth.vertices, truth.triangles, truth.category
-    truth_grid_extent(truth, voxel)  # bounded before voxelising
     if mass is None:
         mass = MASS_KG.get(category, DEFAULT_MASS_KG)
     if not (np.isfinite(mass) and mass > 0):
         raise InputError(f"object mass must be > 0 kg, got {mass}")
-    pieces = exact_pieces(truth_grid(V, F, truth.support_z, voxel))
+    pieces = exact_pieces(truth_occupancy(truth, voxel))  # bounded (truth_grid_extent) before voxelising
     if not pieces:
         raise InputError(f"{truth.path}: the true mesh encloses no volume at {voxel * 1000:g} mm")
     T_inv = np.linalg.inv(T)
