@@ -17,6 +17,9 @@ class Category:
     extent_m: tuple[float, float] = (0.0, float("inf"))
     """Plausible range (m) of the largest horizontal dimension of the *observed* object (its points
     seen in one frame, so at most the true size): outside it, the object is not of this category."""
+    mass_kg: float = 0.3
+    """A plausible mass (kg) of an instance: what the simulator gives the true object and what a
+    grasp must hold against gravity."""
     sole_axis: tuple[str, str] | None = None
     """Keypoints (rear, front) along a sole whose top edge stands proud of the rest (a shoe's welt):
     perception finds that edge's height in the depth points (:mod:`kpamctl.perception.sole_line`)."""
@@ -32,6 +35,7 @@ CATEGORIES: dict[str, Category] = {
         },
         description="mugs: a body of revolution with one handle",
         extent_m=(0.03, 0.20),  # bodies 6–13 cm across plus a handle of ≤ 4.5 cm
+        mass_kg=0.30,  # a ceramic mug
     ),
     "shoe": Category(
         name="shoe",
@@ -43,6 +47,7 @@ CATEGORIES: dict[str, Category] = {
         },
         description="shoes: a sole outline with a lofted upper and a collar opening",
         extent_m=(0.15, 0.36),  # 22–32 cm long; a view may foreshorten or clip a little
+        mass_kg=0.40,  # a light shoe
         sole_axis=("heel_bottom", "toe"),
     ),
 }

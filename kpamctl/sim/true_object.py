@@ -17,15 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
+from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.eval.truth import TRUTH_VOXEL
 from kpamctl.geometry.solid import truth_occupancy
 from kpamctl.geometry.voxels import exact_pieces
 from kpamctl.truth_file import read_truth_file
 
-MASS_KG: dict[str, float] = {"mug": 0.30, "shoe": 0.40}
-"""Default mass (kg) of a category's instances: a ceramic mug, a light shoe."""
-DEFAULT_MASS_KG = 0.30
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,7 +65,7 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
     truth = read_truth_file(path, require_pose=True)
     T, V, F, category = truth.T_world_object, truth.vertices, truth.triangles, truth.category
     if mass is None:
-        mass = MASS_KG.get(category, DEFAULT_MASS_KG)
+        mass = CATEGORIES[category].mass_kg
     if not (np.isfinite(mass) and mass > 0):
         raise InputError(f"object mass must be > 0 kg, got {mass}")
     pieces = exact_pieces(truth_occupancy(truth, voxel))  # bounded (truth_grid_extent) before voxelising
