@@ -81,7 +81,7 @@ class PlanningFailed(KpamError):
 class PreflightError(PlanningFailed):
     """A pre-flight check proved the task infeasible before any optimisation (exit 4).
 
-    ``check`` names the check (``start_limits``, ``start_collision``, ``reach``, ``container``,
+    ``check`` names the check (``start_limits``, ``start_collision``, ``reach``, ``container``, ``hold``,
     ``grasp``), ``hint`` says what to change, ``term`` is the spec term it concerns (its label,
     e.g. ``containment $.place.constraints[2]``) or empty, ``details`` the measured numbers (SI units)."""
 

@@ -53,6 +53,7 @@ from kpamctl.geometry.bodies import Body
 from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.grasp.contact import FRICTION_CONE, pad_contacts
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH, Hand
+from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE, GRAVITY, PAD
 from kpamctl.grasp.surface import Surface, grid_surface
 from kpamctl.grasp.topdown import FINGER_CLEARANCE, SQUEEZE_VOXELS, GraspCandidate
 
@@ -113,6 +114,14 @@ to 3 cm above it, were outside the friction cone on the true mesh (``benchmarks/
 --heights``)."""
 SOLE_PENALTY = 5.0
 """Ranking cost added to such a grasp: more than the other terms together but below UNSAFE_PENALTY."""
+HOLD_MARGIN = 1.5
+"""A grasp is kept only when the pads' torsional capacity about its closing axis is at least this
+many times gravity's torque there. The torque is estimated: the centre of mass is the completed
+shape's centroid (uniform density; perception's shape is a few millimetres off, a few per cent of a
+shoe's lever arm), the mass the category's; the carry adds inertial torque (the timed motion's
+accelerations, a few tenths of g); and the pads' capacity is the Hertz patch's, which the
+calibration tests reproduce within 4 %. 1.5 covers these together."""
+_NO_HOLD = "gravity's torque about the closing axis exceeds what the pads hold"
 _HAND_OBJECT = "hand meets the object"
 
 
@@ -172,7 +181,8 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
                      pregrasp_offset: float = 0.10, scene: Sequence[Body] = (), clearance: Clearance = 0.0,
                      q_ref: np.ndarray | None = None, n_samples: int = 300, seed: int = 0,
                      max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None,
-                     sole_top_z: float | None = None) -> list[AntipodalGrasp]:
+                     sole_top_z: float | None = None, mass: float | None = None,
+                     grip_force: float = DEFAULT_GRIP_FORCE) -> list[AntipodalGrasp]:
     """Antipodal grasps on the occupancy ``grid`` (world, z up) for ``hand``, best first.
 
     ``surface``: the object's surface samples (default: the grid's exposed faces). ``approach``:
@@ -181,7 +191,10 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     giving it) from at the grasp and along the approach. ``q_ref`` (rad): with it, each of the best ``max_ik`` grasps is solved by IK from
     there and the unreachable ones are dropped. ``reasons``: a dict to count rejections in (by
     reason). ``sole_top_z`` (m, world): where a perceived sole ends; grasps whose fingertips end
-    just under it rank after the others (:data:`SOLE_BELOW`). Deterministic for a given ``seed``."""
+    just under it rank after the others (:data:`SOLE_BELOW`). ``mass`` (kg): with it, a grasp is kept
+    only when the pads pressing with ``grip_force`` (N) hold gravity's torque about its closing axis,
+    the object's centre of mass at the grid's centroid, with :data:`HOLD_MARGIN` to spare.
+    Deterministic for a given ``seed``."""
     if approach not in APPROACH_CONES_DEG:
         raise ValueError(f"grasp approach must be one of {', '.join(APPROACH_CONES_DEG)}, got {approach!r}")
     occ = np.asarray(grid.occupancy, dtype=bool)
@@ -193,6 +206,8 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
         return []
     reasons = {} if reasons is None else reasons
     ctx = _Context(grid, occ, grid.origin + (idx + 0.5) * grid.voxel_size, surface, hand, pregrasp_offset, reasons, sole_top_z)
+    if mass is not None:
+        ctx.weight, ctx.torque_limit = mass * GRAVITY, PAD.torsion_capacity(grip_force) / HOLD_MARGIN
     cone = math.radians(APPROACH_CONES_DEG[approach])
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)
@@ -257,6 +272,15 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     return out[:max_candidates]
 
 
+def gravity_torque(com: np.ndarray, weight: float, point: np.ndarray, axis: np.ndarray) -> float:
+    """N·m: the magnitude of gravity's torque about the closing line through ``point`` (m) along the
+    unit ``axis``, on an object of ``weight`` (N) with its centre of mass at ``com`` (m, world, z up),
+    held as it is (the hand turns with the object, so the torque about the axis stays while carried
+    upright)."""
+    lever = np.asarray(com, float) - np.asarray(point, float)
+    return float(abs(np.cross(lever, [0.0, 0.0, -weight]) @ np.asarray(axis, float)))
+
+
 def _lift_clear(ctx: "_Context", frame: "_Frame", scene: Sequence[Body], clearance: Clearance) -> "_Frame | None":
     """``frame``, or the same closing line moved back along the approach by up to LIFT_MAX (the
     pads are longer than most contacts need), re-evaluated, whose hand keeps ``clearance`` from the
@@ -294,6 +318,10 @@ class _Context:
         self.cone = FRICTION_CONE
         self.sole_top_z = sole_top_z
         """World z (m) of a perceived sole's top, or None."""
+        self.weight: float | None = None
+        """N: the object's weight when grasps must hold it (:func:`gravity_torque`), else None."""
+        self.torque_limit = math.inf
+        """N·m: the most gravity torque about the closing axis a kept grasp may bear."""
         finger = next(b for b in hand.boxes(hand.max_opening) if b.finger)
         self.hand_pad = max(HAND_PAD, MARGIN_VOXELS * self.vs)
         """m kept free around the open hand (the voxels' own extent aside)."""
@@ -338,6 +366,8 @@ class _Context:
             return "a pad meets no surface facing it"
         if contacts.angle > self.cone:
             return "outside the friction cone"
+        if self.weight is not None and gravity_torque(self.centroid, self.weight, c, R[:, 0]) > self.torque_limit:
+            return _NO_HOLD
         angle = contacts.angle
         robust = self._robust_angle(T, opening, angle)
         rel = self.centroid - c

@@ -23,7 +23,7 @@ from typing import Callable, NamedTuple, Sequence
 from kpamctl.errors import InputError, PreflightError
 from kpamctl.object_model import CONFIDENT_CUTS, ObjectModel, from_perception
 
-RETRIED_CHECKS = ("grasp",)
+RETRIED_CHECKS = ("grasp", "hold")
 """Pre-flight checks whose failure the confident shape may cure."""
 
 

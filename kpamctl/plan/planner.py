@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from kpamctl.errors import PreflightError
 from kpamctl.geometry.bodies import bodies_from_pieces
 from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pieces_within_budget
@@ -183,8 +184,10 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     RIM_GRASP_CATEGORIES object, rim grasps on its occupancy; else (or when none is found)
     antipodal grasps across its envelope, honouring the spec's ``grasp.approach``, clear of the
     scene by the planning clearance and reachable from the start (docs/grasping.md)."""
-    from kpamctl.grasp.antipodal import antipodal_grasps
+    from kpamctl.category import CATEGORIES
+    from kpamctl.grasp.antipodal import HOLD_MARGIN, antipodal_grasps
     from kpamctl.grasp.hand import Hand
+    from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE, PAD
     from kpamctl.grasp.surface import grid_surface
 
     if obj.grasps:
@@ -199,12 +202,26 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     # across the body, not into cavities: the envelope (perception's, or the occupancy capped)
     solid = (obj.grasp_geometry if obj.grasp_geometry is not None
              else obj.envelope if obj.envelope is not None else cap_cavities(obj.occupancy))
-    return antipodal_grasps(
-        solid, Hand(robot), surface=grid_surface(solid), approach=approach,
-        pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,
-        scene=world.static if world is not None else (),
-        clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
-        q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z)
+    mass = CATEGORIES[obj.category].mass_kg if obj.category in CATEGORIES else None
+
+    def sample(hold_mass: float | None) -> list[GraspCandidate]:
+        return antipodal_grasps(
+            solid, Hand(robot), surface=grid_surface(solid), approach=approach,
+            pregrasp_offset=task.pregrasp_offset if task is not None else 0.10,
+            scene=world.static if world is not None else (),
+            clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
+            q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z, mass=hold_mass)
+
+    held = sample(mass)
+    if not held and mass is not None and sample(None):
+        raise PreflightError(
+            "hold",
+            f"no grasp holds the {obj.category}: every grasp the gripper can make leaves gravity's torque about its "
+            f"closing axis above what the pads hold at {DEFAULT_GRIP_FORCE:g} N (with a margin of {HOLD_MARGIN:g})",
+            hint="allow other approaches (grasp.approach: any) so the fingers can close nearer the centre of mass",
+            details={"mass_kg": mass, "grip_force_n": DEFAULT_GRIP_FORCE,
+                     "torque_capacity_nm": PAD.torsion_capacity(DEFAULT_GRIP_FORCE), "margin": HOLD_MARGIN})
+    return held
 
 
 def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray | None) -> tuple[GraspCandidate, np.ndarray] | None:

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-GRAVITY = 9.81
-"""m/s²."""
+from kpamctl.grasp.pad_physics import GRAVITY, PAD, PadPhysics
+
+__all__ = ["GRAVITY", "ContactModel", "Contacts"]
 
 
 @dataclass(frozen=True)
@@ -25,11 +26,10 @@ class ContactModel:
     their coefficients, except that a finger pad's geom has contact priority: its ``condim`` and
     friction triplet decide its contacts (MuJoCo: the higher-priority geom's parameters are used)."""
 
-    finger: float = 1.0
-    """Sliding friction coefficient μ of the finger pads (rubber) against the object: handbook values
-    for rubber on dry, clean, hard surfaces are about 0.6–1.0 and above 1 for soft elastomers on
-    smooth ones (glazed ceramic, ABS); 1.0, the upper middle of that range, for a glazed mug or a
-    shoe's leather/fabric upper. Not fitted to trials (the value predates the calibration tests)."""
+    finger: float = PAD.mu
+    """Sliding friction coefficient μ of the finger pads (rubber) against the object
+    (:class:`kpamctl.grasp.pad_physics.PadPhysics`, the planner's pad too). Not fitted to trials
+    (the value predates the calibration tests)."""
     object: float = 0.6
     """Sliding μ of the object against the scene (ceramic or sole on painted wood/plastic, 0.4–0.7)."""
     scene: float = 0.6
@@ -42,18 +42,14 @@ class ContactModel:
     modelled: rolling about an axis in a flat pad's plane is already resisted by the normal forces
     of the several contact points spread over the pad face, and rubber's rolling resistance
     (hysteresis) is an order smaller than its torsional friction."""
-    pad_modulus: float = 3.6e6
-    """Young's modulus E of the pad rubber (Pa): a Shore A 60 elastomer, E ≈ 3.6 MPa by Gent's
-    relation E = 0.0981 (56 + 7.62336 S) / (0.137505 (254 − 2.54 S)) MPa at S = 60."""
-    pad_poisson: float = 0.5
+    pad_modulus: float = PAD.modulus
+    """Young's modulus E of the pad rubber (Pa), as :class:`~kpamctl.grasp.pad_physics.PadPhysics`."""
+    pad_poisson: float = PAD.poisson
     """Poisson's ratio of rubber (incompressible)."""
-    object_radius: float = 0.04
-    """Radius of curvature R of the gripped surface (m) used for the pad's contact patch: a mug's
-    body (radius 35–45 mm); a shoe's upper is curved on the same scale. The object is rigid
-    compared with the rubber."""
-    pad_half_width: float = 0.015
-    """Half the pad's narrow side (m): the URDF finger's inner face is 30 mm wide, so no patch is
-    larger than this radius."""
+    object_radius: float = PAD.surface_radius
+    """Radius of curvature R of the gripped surface (m) used for the pad's contact patch."""
+    pad_half_width: float = PAD.half_width
+    """Half the pad's narrow side (m): no patch is larger than this radius."""
     rolling: float = 0.0001
     """Rolling coefficient (m), MuJoCo's default; unused at condim 4."""
 
@@ -92,24 +88,24 @@ class ContactModel:
     # ------------------------------------------------------------------------------------------
 
     @property
+    def pad(self) -> PadPhysics:
+        """These pad values as the planner's :class:`~kpamctl.grasp.pad_physics.PadPhysics` (one
+        implementation of the patch, torsion and capacities)."""
+        return PadPhysics(self.finger, self.pad_modulus, self.pad_poisson, self.object_radius, self.pad_half_width)
+
+    @property
     def effective_modulus(self) -> float:
         """E* = E / (1 − ν²) of the pad against a rigid object (Pa)."""
-        return self.pad_modulus / (1.0 - self.pad_poisson ** 2)
+        return self.pad.effective_modulus
 
     def patch_radius(self, grip_force: float) -> float:
-        """Radius a (m) of a pad's contact patch at the normal force ``grip_force`` (N): Hertz's
-        sphere-on-flat estimate a = (3 F R / (4 E*))^(1/3) for the rubber pad pressed by a surface of
-        radius ``object_radius``, at most the pad's half width. 40 N: a ≈ 6.3 mm."""
-        F = max(float(grip_force), 0.0)
-        a = (3.0 * F * self.object_radius / (4.0 * self.effective_modulus)) ** (1.0 / 3.0)
-        return min(a, self.pad_half_width)
+        """Radius a (m) of a pad's contact patch at ``grip_force`` (N) (Hertz, at most the half width)."""
+        return self.pad.patch_radius(grip_force)
 
     def torsional(self, grip_force: float) -> float:
-        """MuJoCo's torsional coefficient of a pad (m): the largest frictional torque of a
-        uniform-pressure circular patch of radius a is (2/3)·μ·a·N, and MuJoCo bounds a contact's
-        spin torque by (torsional coefficient)·N, so the coefficient is (2/3)·μ·a. The patch is sized
-        at the gripper's clamping force (each pad presses with it). 40 N: ≈ 4.3 mm."""
-        return 2.0 / 3.0 * self.finger * self.patch_radius(grip_force)
+        """MuJoCo's torsional coefficient of a pad (m): (2/3)·μ·a (MuJoCo bounds a contact's spin
+        torque by this coefficient × N). 40 N: ≈ 4.2 mm."""
+        return self.pad.torsional(grip_force)
 
     def pad_friction(self, grip_force: float) -> tuple[float, float, float]:
         """The pads' MuJoCo friction triplet (sliding, torsional m, rolling m)."""
@@ -119,11 +115,11 @@ class ContactModel:
         """What the torsional terms alone hold about the closing axis (N·m): 2 pads × coefficient ×
         F (the multi-point pad contacts add sliding friction at their moment arms; see
         ``tests/test_physics_calibration.py``)."""
-        return 2.0 * self.torsional(grip_force) * grip_force
+        return self.pad.torsion_capacity(grip_force)
 
     def hold_force(self, grip_force: float) -> float:
         """The sliding limit of a two-pad grasp along the pads (N): 2·μ·F."""
-        return 2.0 * self.finger * grip_force
+        return self.pad.slide_capacity(grip_force)
 
 
 Contacts = ContactModel

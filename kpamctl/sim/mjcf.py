@@ -34,6 +34,7 @@ from kpamctl.errors import GeometryError, InputError
 from kpamctl.robot.collision import _origin, fuse_capsules, parse_collision_elements, read_urdf
 from kpamctl.robot.model import RobotModel
 from kpamctl.scene.base import Primitive
+from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
 from kpamctl.sim.contact_model import ContactModel
 from kpamctl.sim.true_object import TrueObject
 from kpamctl.spec.model import TaskSpec
@@ -60,8 +61,6 @@ FINGER_SPEED = 0.1
 fingers close at this speed whatever the force, then press with the grip force."""
 FINGER_ARMATURE = 0.1
 """Reflected drive inertia of a finger (kg)."""
-DEFAULT_GRIP_FORCE = 40.0
-"""Clamping force (N) of the gripper, a common WSG 50 setting (its maximum is 80 N)."""
 CONTACT_TIMECONST = ContactModel().timeconst
 """Contact time constant (s); its argument is :attr:`kpamctl.sim.contact_model.ContactModel.timeconst`."""
 CONTACT_SOLIMP = ContactModel().solimp
