@@ -520,7 +520,7 @@ def simulate(
     spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec (default: the one embedded in the trajectory).")] = None,
     video: Annotated[Optional[Path], typer.Option("--video", help="Write a video (.mp4 needs imageio-ffmpeg, .gif needs Pillow); rendered headless with EGL.")] = None,
     frames: Annotated[Optional[Path], typer.Option("--frames", help="Write PNG frames into this folder (rendered headless with EGL).")] = None,
-    grip_force: Annotated[Optional[float], typer.Option("--grip-force", min=0.1, max=1000.0, callback=_finite, help="Gripper clamping force, newtons (default 40).")] = None,
+    grip_force: Annotated[Optional[float], typer.Option("--grip-force", min=0.1, max=1000.0, callback=_finite, help="Gripper clamping force, newtons (default: the plan's grasp.grip_force, else 40).")] = None,
     format: Annotated[OutputFormat, typer.Option("--format", help="text or json.")] = OutputFormat.text,
 ) -> None:
     """Execute a plan in MuJoCo against the true object: where it lands, slip, scene contacts; exit 4 on a physics failure."""

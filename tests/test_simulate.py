@@ -106,6 +106,25 @@ def test_a_loose_grasp_slips_and_is_a_grasp_failure(case):
     assert lines[-2].startswith("grasp failure: slipped") and lines[-1].startswith("physics=grasp failure")
 
 
+def test_the_plan_states_its_grip_force_and_simulate_grips_with_it(case, tmp_path):
+    import copy
+
+    from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
+    from kpamctl.plan.trajectory import load_trajectory
+
+    task, planned, traj_path = case
+    assert planned.trajectory.grip_force == DEFAULT_GRIP_FORCE
+    assert load_trajectory(traj_path).grip_force == DEFAULT_GRIP_FORCE  # written into trajectory.json
+    weak = copy.deepcopy(planned.trajectory)
+    weak.grip_force = 1.0  # a plan that states a 1 N grip: simulate grips with it, and the mug is lost
+    path = tmp_path / "weak.json"
+    save_trajectory(weak, path)
+    result = simulate_plan(load_trajectory(path), planned.truth_path, spec=task)
+    assert result.failure == GRASP_FAILURE
+    stronger = simulate_plan(load_trajectory(path), planned.truth_path, spec=task, options=SimOptions(grip_force=DEFAULT_GRIP_FORCE))
+    assert stronger.success  # --grip-force overrides the plan's
+
+
 def test_exported_robot_moves_as_the_planners_model(case):
     import mujoco
 

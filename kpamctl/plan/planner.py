@@ -23,6 +23,7 @@ from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pieces_within_budget
 from kpamctl.geometry.scene_bodies import scene_bodies
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
+from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
 from kpamctl.grasp.topdown import GraspCandidate, topdown_grasps
 from kpamctl.object_model import ObjectModel, check_object_for_task
 from kpamctl.optim.sqp import SQPResult, solve_sqp
@@ -187,7 +188,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     from kpamctl.category import CATEGORIES
     from kpamctl.grasp.antipodal import HOLD_MARGIN, antipodal_grasps
     from kpamctl.grasp.hand import Hand
-    from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE, PAD
+    from kpamctl.grasp.pad_physics import PAD
     from kpamctl.grasp.surface import grid_surface
 
     if obj.grasps:
@@ -591,6 +592,7 @@ def _success(task: TaskSpec, robot: RobotModel, problem: TrajectoryProblem, resu
         joint_names=list(robot.joint_names),
         knots=knots,
         T_ee_object=problem.grasp.T_ee_object,
+        grip_force=DEFAULT_GRIP_FORCE,
         keypoints=obj.keypoints,
         task=task.task,
         spec=str(task.file),

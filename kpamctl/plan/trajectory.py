@@ -67,6 +67,8 @@ class Trajectory:
     joint_names: list[str]
     knots: list[Knot]
     T_ee_object: np.ndarray | None = None
+    grip_force: float | None = None
+    """N: the clamping force the plan's grasp was checked to hold the object with (None: not stated)."""
     keypoints: dict[str, np.ndarray] = field(default_factory=dict)
     task: str = ""
     spec: str = ""
@@ -91,6 +93,8 @@ class Trajectory:
             out["report"] = self.report
         if self.T_ee_object is not None:
             out["grasp"] = {"T_ee_object": np.asarray(self.T_ee_object).tolist()}
+            if self.grip_force is not None:
+                out["grasp"]["grip_force"] = float(self.grip_force)
         if self.keypoints:
             out["keypoints"] = {k: np.asarray(v).tolist() for k, v in self.keypoints.items()}
         if self.completed_mesh:
@@ -393,6 +397,7 @@ def _build(data: dict, file: str) -> Trajectory:
         joint_names=list(data["joint_names"]),
         knots=[Knot(float(k["t"]), np.asarray(k["q"], float), float(k["gripper"]), k["phase"], bool(k.get("line", False))) for k in data["knots"]],
         T_ee_object=np.asarray(grasp["T_ee_object"], float) if grasp else None,
+        grip_force=float(grasp["grip_force"]) if grasp and "grip_force" in grasp else None,
         keypoints={k: np.asarray(v, float) for k, v in data.get("keypoints", {}).items()},
         task=data.get("task", ""),
         spec=data.get("spec", ""),

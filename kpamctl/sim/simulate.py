@@ -54,7 +54,8 @@ class SimOptions:
     """Physics step (s) while the fingers hold the object: the grip's stiff contacts (time constant
     ``kpamctl.sim.mjcf.CONTACT_TIMECONST``) creep at 2 ms (measured: 7–11 mm of slip, 0.3–2 mm at 1 ms)."""
     grip_force: float | None = None
-    """Clamping force of the gripper (N); None: ``kpamctl.sim.mjcf.DEFAULT_GRIP_FORCE`` (40 N)."""
+    """Clamping force of the gripper (N); None: the trajectory's ``grasp.grip_force`` (what the plan
+    was checked to hold with), else ``kpamctl.grasp.pad_physics.DEFAULT_GRIP_FORCE`` (40 N)."""
     friction: Contacts = field(default_factory=Contacts)
     """The contact model (``kpamctl.sim.contact_model.ContactModel``): friction, pad condim and
     torsion, cones, impratio, noslip, contact softness; each value's source in docs/physics.md."""
@@ -125,13 +126,14 @@ def simulate_plan(traj: Trajectory, truth: str | Path | TrueObject, *, video: st
         obj = replace(obj, mass=options.object_mass)
     times["load"] = time.perf_counter() - t_wall
 
-    if options.grip_force is not None and not options.grip_force > 0:
-        raise InputError(f"grip force must be > 0 N, got {options.grip_force}")
+    grip_force = options.grip_force if options.grip_force is not None else traj.grip_force
+    if grip_force is not None and not grip_force > 0:
+        raise InputError(f"grip force must be > 0 N, got {grip_force}")
     pictures: list[np.ndarray] | None = [] if (video is not None or frames is not None) else None
     with mujoco_warnings() as mj_warnings:
         t = time.perf_counter()
         scene = build_scene(task, robot, obj, timestep=options.timestep, friction=options.friction,
-                            grip_force=options.grip_force, visual=pictures is not None)
+                            grip_force=grip_force, visual=pictures is not None)
         model = scene.model()
         data = mujoco.MjData(model)
         times["export"] = time.perf_counter() - t
