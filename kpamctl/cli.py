@@ -152,11 +152,9 @@ def synth(
     camera: Annotated[Optional[str], typer.Option("--camera", help="Override the camera draw: distance=0.8,elevation_deg=50,azimuth_deg=10,width=640,height=480,fx=525,target=x;y;z")] = None,
 ) -> None:
     """Render a synthetic RGBD frame of SPEC's scene with a never-seen instance; ground truth goes to a separate file."""
-    from kpamctl.fileio import check_outputs
-    from kpamctl.synth import synth_frame, truth_path_for
+    from kpamctl.synth import synth_frame
 
     camera_options = _camera_options(camera)
-    check_outputs({"-o/--output": output, "truth file": truth_path_for(output)}, inputs=[spec, mesh, keypoints])
     result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=camera_options)
     typer.echo(f"wrote {result.frame_path} and {result.truth_path} ({result.category} seed {result.seed}, {result.visible_pixels} object pixels)")
 

@@ -36,7 +36,7 @@ from kpamctl.geometry.convex import ConvexPiece
 from kpamctl.geometry.voxels import OccupancyGrid, decompose_grid, exact_pieces
 from kpamctl.limits import (MAX_COORDINATE_M, MAX_DOCUMENT_BYTES, MAX_GRID_VOXELS, MAX_OBJECT_GRASPS,
                             MAX_OBJECT_PIECES, OBJECT_SIZE_SLACK, VOXEL_SIZE_RANGE_M)
-from kpamctl.perception.frame import rigid_problem
+from kpamctl.transforms import rigid_problem
 from kpamctl.spec.yamldoc import PathKey, YamlDocument, format_path, load_yaml
 
 if TYPE_CHECKING:

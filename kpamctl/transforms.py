@@ -4,6 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 
+RIGID_TOL = 1e-4
+"""Largest deviation of a 4×4 transform's last row from [0, 0, 0, 1] and of its rotation from
+orthonormal (|RᵀR − I|) that still counts as rigid."""
+
+
+def rigid_problem(T: np.ndarray) -> str | None:
+    """Why the finite 4×4 ``T`` is not a rigid transform, or None: its last row [0, 0, 0, 1], its
+    rotation orthonormal with det +1 (each within :data:`RIGID_TOL`)."""
+    if np.abs(T[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
+        return f"is not rigid: the last row must be [0, 0, 0, 1], got {T[3].tolist()}"
+    R = T[:3, :3]
+    err = np.abs(R.T @ R - np.eye(3)).max()
+    if err > RIGID_TOL:
+        return f"is not rigid: its rotation is not orthonormal (|RᵀR − I| = {err:.3g})"
+    if np.linalg.det(R) < 0:
+        return "is not rigid: its rotation has det −1 (a reflection)"
+    return None
+
+
 
 def rotation_rpy(rpy: np.ndarray | list[float]) -> np.ndarray:
     """Rotation matrix of roll, pitch, yaw (radians) about fixed X, then Y, then Z (URDF convention)."""

@@ -16,6 +16,7 @@ from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.limits import MAX_COORDINATE_M, MAX_TRUTH_TRIANGLES, MAX_TRUTH_VOXELS
 from kpamctl.npz_io import NpzError, npz_headers, npz_read
+from kpamctl.transforms import rigid_problem
 
 
 @dataclass(frozen=True)
@@ -59,9 +60,9 @@ def _rigid(path: Path, a: np.ndarray) -> np.ndarray:
     if a.shape != (4, 4) or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
         raise _fail(path, "T_world_object", "must be a finite 4×4 transform")
     T = a.astype(float)
-    R = T[:3, :3]
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0 or not np.allclose(T[3], [0, 0, 0, 1]):
-        raise _fail(path, "T_world_object", "is not a rigid transform")
+    problem = rigid_problem(T)
+    if problem:
+        raise _fail(path, "T_world_object", problem)
     if np.abs(T[:3, 3]).max() > MAX_COORDINATE_M:
         raise _fail(path, "T_world_object", f"places the object beyond ±{MAX_COORDINATE_M:g} m")
     return T

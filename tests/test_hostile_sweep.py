@@ -167,54 +167,45 @@ FAST, FULL = 12, 80
 """Sampled paths per document in the default run and in the ``slow`` sweep."""
 
 
-def _trajectory_sweep(run_cli, tmp_path, n: int) -> list[str]:
+def _run_cases(run_cli, cases, write, command, label: str) -> list[str]:
+    """Write each malformed case with ``write(data) -> path``, run ``kpamctl *command(path)`` on it;
+    what went wrong with the runs (:func:`_problem`)."""
     problems = []
-    base = _trajectory_data()
-    for name, data in _cases(base, n, seed=1, skip=("spec_yaml", "report")):
-        path = tmp_path / "t.json"
-        path.write_text(json.dumps(data))
-        result, secs = _timed(run_cli, "check", path)
-        problems.append(_problem(result, secs, f"check with {name}"))
+    for name, data in cases:
+        result, secs = _timed(run_cli, *command(write(data)))
+        problems.append(_problem(result, secs, f"{label} with {name}"))
     return [p for p in problems if p]
+
+
+def _write_text(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _trajectory_sweep(run_cli, tmp_path, n: int) -> list[str]:
+    return _run_cases(run_cli, _cases(_trajectory_data(), n, seed=1, skip=("spec_yaml", "report")),
+                      lambda d: _write_text(tmp_path / "t.json", json.dumps(d)), lambda p: ("check", p), "check")
 
 
 def _spec_sweep(run_cli, tmp_path, n: int) -> list[str]:
-    problems = []
-    for name, data in _cases(_spec_data(), n, seed=2):
-        path = tmp_path / "s.yaml"
-        path.write_text(yaml.safe_dump(data))
-        result, secs = _timed(run_cli, "validate", path)
-        problems.append(_problem(result, secs, f"validate with {name}"))
-    return [p for p in problems if p]
+    return _run_cases(run_cli, _cases(_spec_data(), n, seed=2),
+                      lambda d: _write_text(tmp_path / "s.yaml", yaml.safe_dump(d)), lambda p: ("validate", p), "validate")
 
 
 def _object_sweep(run_cli, tmp_path, n: int) -> list[str]:
-    problems = []
-    for name, data in _cases(_object_data(), n, seed=3):
-        path = _write_object(tmp_path, data)
-        result, secs = _timed(run_cli, "plan", SPEC, "--object", path, "-o", tmp_path / "t.json")
-        problems.append(_problem(result, secs, f"plan --object with {name}"))
-    return [p for p in problems if p]
+    return _run_cases(run_cli, _cases(_object_data(), n, seed=3), lambda d: _write_object(tmp_path, d),
+                      lambda p: ("plan", SPEC, "--object", p, "-o", tmp_path / "t.json"), "plan --object")
 
 
 def _frame_sweep(run_cli, tmp_path, n: int) -> list[str]:
-    problems = []
-    for name, arrays in _npz_cases(FRAME, seed=4, n=n):
-        path = _save_npz(tmp_path / "f.npz", arrays)
-        result, secs = _timed(run_cli, "perceive", path, "--category", "mug", "-o", tmp_path / "o.npz")
-        problems.append(_problem(result, secs, f"perceive with {name}"))
-    return [p for p in problems if p]
+    return _run_cases(run_cli, _npz_cases(FRAME, seed=4, n=n), lambda a: _save_npz(tmp_path / "f.npz", a),
+                      lambda p: ("perceive", p, "--category", "mug", "-o", tmp_path / "o.npz"), "perceive")
 
 
 def _truth_sweep(run_cli, tmp_path, n: int) -> list[str]:
-    problems = []
-    traj = tmp_path / "t.json"
-    traj.write_text(json.dumps(_trajectory_data()))
-    for name, arrays in _npz_cases(TRUTH, seed=5, n=n):
-        path = _save_npz(tmp_path / "f.truth.npz", arrays)
-        result, secs = _timed(run_cli, "check", traj, "--truth", path)
-        problems.append(_problem(result, secs, f"check --truth with {name}"))
-    return [p for p in problems if p]
+    traj = _write_text(tmp_path / "t.json", json.dumps(_trajectory_data()))
+    return _run_cases(run_cli, _npz_cases(TRUTH, seed=5, n=n), lambda a: _save_npz(tmp_path / "f.truth.npz", a),
+                      lambda p: ("check", traj, "--truth", p), "check --truth")
 
 
 SWEEPS = {"trajectory": _trajectory_sweep, "spec": _spec_sweep, "object": _object_sweep, "frame": _frame_sweep,

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from kpamctl.errors import FrameError
+from kpamctl.transforms import rigid_problem
 from kpamctl.limits import FOCAL_LENGTH_RANGE_PX, MAX_COORDINATE_M, MAX_FRAME_PIXELS
 
 if TYPE_CHECKING:
@@ -33,7 +34,6 @@ if TYPE_CHECKING:
 #: A median depth (metres) above this means the file is in millimetres.
 MAX_MEDIAN_DEPTH_M = 20.0
 #: Tolerance on RᵀR = I and det R = 1 for the camera pose.
-RIGID_TOL = 1e-4
 TRUTH_SUFFIX = ".truth.npz"
 REQUIRED_KEYS = ("rgb", "depth", "K", "T_world_camera")
 OPTIONAL_KEYS = ("mask", "instance")
@@ -204,20 +204,6 @@ def _intrinsics(p: Path, K: np.ndarray, wh: tuple[int, int]) -> np.ndarray:
     if abs(K[1, 0]) > 0 or abs(K[2, 0]) > 0 or abs(K[2, 1]) > 0 or abs(K[2, 2] - 1) > 1e-9:
         raise _fail(p, "K", "is not a pinhole: the last row must be [0, 0, 1] and K[1, 0] = 0")
     return K
-
-
-def rigid_problem(T: np.ndarray) -> str | None:
-    """Why the finite 4×4 ``T`` is not a rigid transform, or None: its last row [0, 0, 0, 1], its
-    rotation orthonormal with det +1 (each within :data:`RIGID_TOL`)."""
-    if np.abs(T[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
-        return f"is not rigid: the last row must be [0, 0, 0, 1], got {T[3].tolist()}"
-    R = T[:3, :3]
-    err = np.abs(R.T @ R - np.eye(3)).max()
-    if err > RIGID_TOL:
-        return f"is not rigid: its rotation is not orthonormal (|RᵀR − I| = {err:.3g})"
-    if np.linalg.det(R) < 0:
-        return "is not rigid: its rotation has det −1 (a reflection)"
-    return None
 
 
 def _pose(p: Path, T: np.ndarray) -> np.ndarray:

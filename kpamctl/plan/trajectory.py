@@ -32,7 +32,7 @@ from kpamctl.limits import (
     MAX_TRAJECTORY_S,
     MAX_YAML_DEPTH,
 )
-from kpamctl.perception.frame import RIGID_TOL
+from kpamctl.transforms import rigid_problem
 from kpamctl.spec.schema import schema_diagnostics
 from kpamctl.spec.yamldoc import PathKey, Position, YamlDocument, format_path, load_yaml
 
@@ -299,19 +299,6 @@ def _grasp_problems(data: dict) -> list[tuple[PathKey, str]]:
     if problem:
         return [(where, problem)]
     return _far_problem([row[3] for row in data["grasp"]["T_ee_object"][:3]], where)
-
-
-def rigid_problem(T: np.ndarray) -> str:
-    """What keeps the 4×4 ``T`` from being a rigid transform (last row [0, 0, 0, 1], orthonormal
-    rotation with det +1, within RIGID_TOL), or "" when it is one."""
-    if np.abs(T[3] - [0, 0, 0, 1]).max() > RIGID_TOL:
-        return f"is not rigid: the last row must be [0, 0, 0, 1], got {T[3].tolist()}"
-    err = float(np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3)).max())
-    if err > RIGID_TOL:
-        return f"is not rigid: its rotation is not orthonormal (|RᵀR − I| = {err:.3g})"
-    if np.linalg.det(T[:3, :3]) < 0:
-        return "is not rigid: its rotation has det −1 (a reflection)"
-    return ""
 
 
 def _far_problem(point: list[float], where: PathKey) -> list[tuple[PathKey, str]]:
