@@ -24,12 +24,13 @@ Keypoints (object frame):
 from __future__ import annotations
 
 import colorsys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
 from kpamctl.synth.instance import Instance
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, smoothstep
+from kpamctl.synth.shoe_shapes import STYLISED_TOES, draw_family, draw_modifiers, draw_wide, heel_rise, tab_lift
 
 #: Number of profile columns around the loft axis.
 COLUMNS = 96
@@ -65,10 +66,48 @@ class ShoeParams:
     collar_gap: float  # heel counter top width behind the opening, 0.005–0.009
     vamp_bulge: float  # upward bulge of the top surface, 0–0.08 of its length
     color: tuple[float, float, float]
+    # the wide world's parameters (kpamctl.synth.shoe_shapes); the defaults are the classic shoe
+    world: str = "classic"  # "classic" or "wide"
+    family: str = "classic"  # wide: classic, boot, high_top, low or stylised
+    modifiers: tuple[str, ...] = ()  # wide: any of rocker, platform, narrow_collar, heel_tab
+    last: str = "normal"  # stylised: narrow, normal or wide last
+    spring_lead: float = 0.0  # rocker: the toe spring starts this far behind ball_x
+    heel_rise: float = 0.0  # rocker: rise of the outsole at the heel tip, 0.004–0.012
+    heel_rise_length: float = 0.0  # rocker: length of the heel's rise, 0.12–0.22 L
+    tab_height: float = 0.0  # heel tab: height above the counter, 0.012–0.03
+    tab_width: float = 0.0  # heel tab: width along the back, 0.015–0.03
 
 
-def sample_shoe_params(seed: int) -> ShoeParams:
-    """Draw shoe parameters from ``seed`` (deterministic), redrawing until the shoe is valid."""
+#: The worlds a shoe can be drawn from.
+SHOE_WORLDS = ("classic", "wide")
+#: Fields of the classic shoe (all that a classic instance's ``params`` hold).
+_CLASSIC_FIELDS = ("length", "ball_width", "heel_width", "waist", "ball_x", "heel_cap", "toe_shape", "toe_offset",
+                   "toe_spring", "sole_thickness", "heel_drop", "welt", "wall", "toe_box", "heel_height",
+                   "tongue_rise", "collar_dip", "collar_x", "collar_front", "collar_side", "collar_gap",
+                   "vamp_bulge", "color")
+
+
+def sample_shoe_params(seed: int, world: str = "wide") -> ShoeParams:
+    """Draw shoe parameters of ``world`` ("classic" or "wide") from ``seed`` (deterministic),
+    redrawing until the shoe is valid. A wide shoe is its seed's classic shoe with a family and
+    modifiers drawn from a separate stream (:mod:`kpamctl.synth.shoe_shapes`)."""
+    if world not in SHOE_WORLDS:
+        raise ValueError(f"unknown shoe world {world!r}; known: {', '.join(SHOE_WORLDS)}")
+    base = _sample_classic(int(seed))
+    if world == "classic":
+        return base
+    rng = np.random.default_rng([int(seed), _SALT, 2])
+    family = draw_family(rng)
+    for _ in range(200):
+        modifiers = draw_modifiers(rng, family)
+        p = replace(base, **draw_wide(rng, asdict(base), family, modifiers))
+        if _Shoe(p).problem is None:
+            return p
+    raise RuntimeError(f"shoe seed {seed}: no valid wide {family} shoe in 200 draws")
+
+
+def _sample_classic(seed: int) -> ShoeParams:
+    """The classic shoe of ``seed``: today's parameter stream, redrawn until the shoe is valid."""
     rng = np.random.default_rng([int(seed), _SALT])
     for _ in range(200):
         length = rng.uniform(0.22, 0.32)
@@ -120,9 +159,10 @@ def template_shoe() -> Instance:
     return build_shoe(p)
 
 
-def make_shoe(seed: int) -> Instance:
-    """The shoe of ``seed``: parameters from :func:`sample_shoe_params`, built by :func:`build_shoe`."""
-    return build_shoe(sample_shoe_params(seed), seed)
+def make_shoe(seed: int, world: str = "wide") -> Instance:
+    """The shoe of ``seed`` in ``world``: parameters from :func:`sample_shoe_params`, built by
+    :func:`build_shoe`."""
+    return build_shoe(sample_shoe_params(seed, world), seed)
 
 
 # --- outline -----------------------------------------------------------------------------------
@@ -134,7 +174,7 @@ def _outline(p: ShoeParams, n: int = 160) -> tuple[np.ndarray, int]:
     half = p.length / 2
     x = -half + p.length * 0.5 * (1 - np.cos(np.pi * np.arange(n + 1) / n))
     x_hc = -half + p.heel_cap
-    e = TOE_SHAPES[p.toe_shape]
+    e = TOE_SHAPES[p.toe_shape] if p.toe_shape in TOE_SHAPES else STYLISED_TOES[p.toe_shape]
     w = np.empty_like(x)
     heel = x < x_hc
     w[heel] = 0.5 * p.heel_width * np.sqrt(np.clip(1 - ((x[heel] - x_hc) / p.heel_cap) ** 2, 0, 1))
@@ -246,8 +286,12 @@ class _Shoe:
     def z_b(self, x: np.ndarray) -> np.ndarray:
         """Height of the outsole's bottom at x (toe spring ahead of the ball), metres."""
         p = self.p
-        t = np.clip((np.asarray(x) - p.ball_x) / (p.length / 2 - p.ball_x), 0, 1)
-        return p.toe_spring * t * t
+        x0 = p.ball_x - p.spring_lead
+        t = np.clip((np.asarray(x) - x0) / (p.length / 2 - x0), 0, 1)
+        z = p.toe_spring * t * t
+        if p.heel_rise > 0:
+            z = z + heel_rise(x, p.length, p.heel_rise, p.heel_rise_length)
+        return z
 
     def z_st(self, x: np.ndarray) -> np.ndarray:
         """Height of the sole's top (insole) at x, metres."""
@@ -276,8 +320,10 @@ class _Shoe:
         parts.append(np.stack([self.rho_o[:, None], self.z_st(xo)], axis=-1))  # welt
         phi = 0.5 * np.pi * np.arange(1, _NE + 1) / _NE
         h = self.z_e[:, None] - self.z_st(xo)
+        lift = tab_lift(self.theta, self.rho_o, p.tab_height, p.tab_width)[:, None] if p.tab_height > 0 else None
         r = self.r[:, None]
-        parts.append(np.stack([self.rho_o[:, None] - r + r * np.cos(phi), self.z_st(xo) + h * np.sin(phi)], -1))
+        h_outer = h if lift is None else h + lift  # a heel tab: the outer shoulder rises at the back
+        parts.append(np.stack([self.rho_o[:, None] - r + r * np.cos(phi), self.z_st(xo) + h_outer * np.sin(phi)], -1))
         tau = np.arange(1, _NT + 1) / _NT
         top_start = np.stack([self.rho_o - self.r, self.z_e], -1)[:, None, :]
         top_end = np.stack([self.rho_c, self.z_c], -1)[:, None, :]
@@ -285,6 +331,8 @@ class _Shoe:
         bulge = p.vamp_bulge * length * 4 * tau * (1 - tau)
         top = top_start + tau[None, :, None] * (top_end - top_start)
         top[..., 1] += bulge
+        if lift is not None:  # the tab's top: the outer 3/8 of the counter's top, in front of it a drop
+            top[:, : _NT // 2 - 1, 1] += lift
         parts.append(top)
         heel_top = np.array([cx - 0.5 * (top_start[0, 0, 0] + top_end[0, 0, 0]),
                              0.0, 0.5 * (top_start[0, 0, 1] + top_end[0, 0, 1]) + p.vamp_bulge * length[0, 0]])
@@ -331,10 +379,13 @@ def build_shoe(p: ShoeParams, seed: int = -1) -> Instance:
     envelope, _ = shoe.mesh(capped=True)
     keypoints = {
         "toe": np.array([shoe.toe_tip[0], shoe.toe_tip[1], float(shoe.z_b(shoe.toe_tip[0]))]),
-        "heel_bottom": np.array([-p.length / 2, 0.0, 0.0]),
+        "heel_bottom": np.array([-p.length / 2, 0.0, float(shoe.z_b(-p.length / 2)) if p.heel_rise > 0 else 0.0]),
         "heel_top": extra["heel_top"],
         "tongue": shoe.tongue,
     }
-    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(p).items()}
+    params = asdict(p)
+    if p.world == "classic":
+        params = {k: params[k] for k in _CLASSIC_FIELDS}
+    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in params.items()}
     params = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in params.items()}
     return Instance("shoe", int(seed), params, mesh, envelope, keypoints, p.color)
