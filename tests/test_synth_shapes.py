@@ -96,7 +96,8 @@ def test_shoe_keypoints_where_their_names_say():
         toe, heel, heel_top, tongue = kp["toe"], kp["heel_bottom"], kp["heel_top"], kp["tongue"]
         assert toe[0] == pytest.approx(v[:, 0].max(), abs=1e-6)  # front-most
         assert toe[2] <= p["toe_spring"] + 1e-9  # the sole's bottom edge
-        assert heel[0] == pytest.approx(v[:, 0].min(), abs=1e-6) and heel[2] == 0.0  # rear-most, ground
+        assert heel[0] == pytest.approx(v[:, 0].min(), abs=1e-6)  # rear-most
+        assert heel[2] == pytest.approx(p.get("heel_rise", 0.0), abs=1e-12)  # ground (a rocker: its heel rise)
         assert toe[0] - heel[0] == pytest.approx(p["length"], abs=1e-9)
         # heel_top: top of the counter at the back, nothing above it
         assert heel_top[0] < heel[0] + 0.03 and heel_top[2] == pytest.approx(p["heel_height"], abs=3e-3)
