@@ -104,6 +104,15 @@ def test_one_wide_shoe_of_each_family_and_modifier_is_watertight_for_open3d():
             assert m.is_watertight(), seed  # includes no self-intersection
 
 
+@pytest.mark.slow
+def test_every_wide_shoe_is_watertight_for_open3d():
+    for seed in WIDE_SEEDS:
+        for mesh in (wide(seed).mesh, wide(seed).envelope):
+            m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
+                                          o3d.utility.Vector3iVector(mesh.triangles))
+            assert m.is_watertight(), seed
+
+
 def test_wide_keypoints_where_their_names_say():
     for seed in WIDE_SEEDS:
         inst = wide(seed)

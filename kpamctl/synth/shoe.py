@@ -11,13 +11,19 @@ the top (vamp) to the collar, round the collar lip, back along the inside of the
 (offset by the wall thickness) and in along the insole. The result is one closed genus-0 surface:
 walls and sole are solid, the foot cavity is empty and open through the collar.
 
+Two worlds: ``classic`` (low shoes) and ``wide``, which adds boots, high-tops, low shoes,
+stylised lasts and rocker/platform soles, narrow collars and heel tabs to the classic draw
+(:mod:`kpamctl.synth.shoe_shapes`).
+
 Keypoints (object frame):
 
 - ``toe``: front-most point of the sole outline at the outsole's bottom edge (raised by the toe
   spring above z = 0);
-- ``heel_bottom``: rear-most point of the sole at ground level, (−L/2, 0, 0);
+- ``heel_bottom``: rear-most point of the sole at the outsole's bottom edge, (−L/2, 0, 0) — at
+  ground level, except on a rocker sole, whose heel tip is ``heel_rise`` metres above it;
 - ``heel_top``: top of the heel counter at the back of the collar — the middle of the upper's top
-  edge behind the opening;
+  edge behind the opening (a boot: the back of its shaft's top edge; with a heel tab: the
+  counter's top edge in front of the tab, which rises behind it);
 - ``tongue``: the front of the collar opening at its top edge (where the tongue is).
 """
 
@@ -284,7 +290,8 @@ class _Shoe:
             self.problem = "collar too low"
 
     def z_b(self, x: np.ndarray) -> np.ndarray:
-        """Height of the outsole's bottom at x (toe spring ahead of the ball), metres."""
+        """Height of the outsole's bottom at x, metres: the toe spring ahead of ``ball_x −
+        spring_lead`` and, on a rocker sole, the heel's rise behind the flat middle."""
         p = self.p
         x0 = p.ball_x - p.spring_lead
         t = np.clip((np.asarray(x) - x0) / (p.length / 2 - x0), 0, 1)
