@@ -82,7 +82,7 @@ class ShoeParams:
     heel_rise_length: float = 0.0  # rocker: length of the heel's rise, 0.12–0.22 L
     tab_height: float = 0.0  # heel tab: height above the counter, 0.012–0.03
     tab_width: float = 0.0  # heel tab: width along the back, 0.015–0.03
-    cap_dome: float = 0.0  # envelope only: rise of the collar cap's middle (wide: 0.003)
+    cap_flat: float = 0.0  # envelope only: the collar cap is level from this fraction in (wide: 0.4)
 
 
 #: The worlds a shoe can be drawn from.
@@ -348,10 +348,11 @@ class _Shoe:
             z_cap = float(np.mean(self.z_c))
             kc = np.arange(1, 5) / 5
             z_rows = self.z_c[:, None] + (z_cap - self.z_c[:, None]) * kc
-            if p.cap_dome > 0:  # a dome keeps neighbouring cap triangles off one plane
-                z_rows = z_rows + p.cap_dome * (1 - (1 - kc) ** 2)
+            if p.cap_flat > 0:  # level at z_cap from cap_flat of the way in: its middle exactly flat
+                z_rows = np.where(kc >= p.cap_flat, z_cap,
+                                  self.z_c[:, None] + (z_cap - self.z_c[:, None]) * kc / p.cap_flat)
             parts.append(np.stack([self.rho_c[:, None] * (1 - kc), z_rows], -1))
-            top_pole = z_cap + p.cap_dome
+            top_pole = z_cap
         else:
             a = 0.5 * np.pi + np.pi * np.arange(1, 4) / 4  # lip: half circle facing the opening
             wl = 0.5 * p.wall

@@ -27,10 +27,11 @@ _NO_TAB = ("boot",)
 #: Largest collar height of a boot at the back above ground, metres (the shaft top stays ≤ 0.22 m).
 BOOT_MAX_HEIGHT = 0.215
 
-#: Rise of the middle of a wide shoe's collar cap (the envelope) above its flat cone, metres: the
-#: flat cap's neighbouring triangles lie almost on one plane through its pole, which open3d's
-#: self-intersection test misreads as crossing on some shoes.
-CAP_DOME = 0.003
+#: Fraction of the way from the collar to the axis from which a wide shoe's collar cap (the
+#: envelope) is level: the classic cap, a cone of straight lines to its pole, has sliver
+#: triangles near the pole lying almost on one tilted plane, which open3d's self-intersection
+#: test misreads as crossing on some shoes; exactly level ones it reads right.
+CAP_FLAT = 0.4
 
 Draw = dict[str, Any]
 
@@ -122,7 +123,7 @@ def draw_wide(rng: np.random.Generator, base: Draw, family: str, modifiers: tupl
     """Replacement parameters for the classic shoe ``base`` making it a ``family`` shoe with
     ``modifiers``: every modifier's numbers are drawn (in :data:`MODIFIERS` order), so one draw
     consumes the same amount of ``rng`` whatever the outcome."""
-    out: Draw = {"world": "wide", "family": family, "modifiers": modifiers, "cap_dome": CAP_DOME}
+    out: Draw = {"world": "wide", "family": family, "modifiers": modifiers, "cap_flat": CAP_FLAT}
     out.update(_FAMILY_DRAWS[family](rng, base))
     for name, draw in _MODIFIER_DRAWS.items():
         values = draw(rng, {**base, **out})
