@@ -1,4 +1,9 @@
-"""Procedural mugs: a body of revolution with a handle swept along a C, D or ear-shaped curve.
+"""Procedural mugs: a body of revolution with a handle swept along a curve.
+
+Two worlds (``world`` argument): "classic", the original generator (a linearly tapered body, C, D
+or ear handles), and "wide", which mixes the classic design with more body families (strong
+tapers, barrel, bellied, stein, flared base, waisted), square / angular / ring / small handles,
+thick walls, faceted cross-sections and scan-like surfaces (see :mod:`kpamctl.synth.mug_shapes`).
 
 Object frame: metres, z up, the base on z = 0, body axis on z, handle towards +x (in the x–z
 plane). The body profile is revolved over :data:`COLUMNS` angles; the handle tube starts and ends
@@ -17,7 +22,8 @@ Keypoints (object frame):
 from __future__ import annotations
 
 import colorsys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -31,6 +37,23 @@ from kpamctl.synth.mesh_utils import (
     smoothstep,
     tube_faces,
 )
+from kpamctl.synth.mug_shapes import (
+    MugShape,
+    distance_to_polygon,
+    distances_to_polyline,
+    draw_body,
+    draw_family,
+    draw_handle,
+    draw_surface,
+    facet_scale,
+    polygon_centroid,
+    profile_offset,
+    profile_slope,
+    ring_points,
+    rounded_polyline,
+    square_points,
+    surface_offset,
+)
 
 #: Angular resolution of the body (columns around the axis).
 COLUMNS = 96
@@ -40,7 +63,12 @@ HOLE_ROWS = 4
 WALL_STEP = 0.004
 #: Arc-length spacing of the handle tube's rings, metres.
 TUBE_STEP = 0.0025
+#: Row spacing of the wide world's walls (curved profiles), metres.
+WIDE_WALL_STEP = 0.0025
 HANDLE_SHAPES = ("C", "D", "ear")
+_WORLDS = ("classic", "wide")
+#: Farthest a wide-world vertex may be from the z axis in x–y (the perception grid), metres.
+MAX_EXTENT = 0.084
 #: Rise of the envelope's cap at the axis above the rim top, metres.
 CAP_DOME = 2e-4
 _SALT = 0x6D7567  # "mug": mugs and shoes with the same seed are unrelated
@@ -71,10 +99,34 @@ class MugParams:
     handle_skew: float  # ear shape: extra reach at the top, 0.25–0.5 (0 otherwise)
     handle_lift: float  # ear shape: rise above the upper attachment, 0.1–0.3 of the span
     color: tuple[float, float, float]
+    shape: MugShape | None = None  # the wide world's additions (None: classic)
 
 
-def sample_mug_params(seed: int) -> MugParams:
-    """Draw mug parameters from ``seed`` (deterministic), retrying the handle until it is valid."""
+class _Limits(NamedTuple):
+    """Handle validity thresholds, metres (area m²)."""
+
+    margin: float  # attachment centre to the fillet / rim zone, beyond half the thickness
+    span: float  # least attachment distance beyond the thickness
+    rim_clear: float  # tube top below the rim top
+    clearance: float  # tube surface to the wall
+    hole_area: float
+    hole_inset: float  # hole centroid to the hole's edge
+
+
+_CLASSIC = _Limits(0.004, 0.02, 0.003, 0.003, 2e-4, 0.004)
+_WIDE = _Limits(0.0015, 0.008, 0.002, 0.0025, 5e-5, 0.0022)
+
+
+def sample_mug_params(seed: int, world: str = "wide") -> MugParams:
+    """Draw the mug parameters of ``seed`` in ``world`` ("classic" or "wide"), deterministically."""
+    if world not in _WORLDS:
+        raise ValueError(f"unknown mug world {world!r}; known: {', '.join(_WORLDS)}")
+    classic = _sample_classic(seed)
+    return classic if world == "classic" else _sample_wide(seed, classic)
+
+
+def _sample_classic(seed: int) -> MugParams:
+    """The classic world's parameters of ``seed``, retrying the handle until it is valid."""
     rng = np.random.default_rng([int(seed), _SALT])
     radius = rng.uniform(0.030, 0.055)
     taper = rng.uniform(-0.08, 0.20)
@@ -119,6 +171,42 @@ def sample_mug_params(seed: int) -> MugParams:
     raise RuntimeError(f"mug seed {seed}: no valid handle in 200 draws")  # never seen in practice
 
 
+def _wide_bounds(body: dict, flare_height: float):
+    """``bounds(t)``: the lowest and highest wide-world attachment centre (metres) of a tube of
+    thickness t (metres) on ``body`` (MugParams' body fields): above the fillet and flare, below
+    the rim and its lip."""
+    z_rim = body["height"] - 0.5 * (body["wall"] + body["lip"])
+    top = z_rim - (body["lip_height"] if body["lip"] > 0 else 0.0)
+    return lambda t: (body["fillet"] + flare_height + t / 2 + _WIDE.margin, top - t / 2 - _WIDE.margin)
+
+
+def _sample_wide(seed: int, classic: MugParams) -> MugParams:
+    """The wide world's parameters of ``seed``: a family and modifiers from their own stream;
+    the classic family keeps ``classic``'s parameters."""
+    rng = np.random.default_rng([int(seed), _SALT, 2])
+    family = draw_family(rng)
+    plain = dict(bulge=0.0, bulge_z=0.5, flare=0.0, flare_height=0.0, thick_wall=False)
+    neutral = dict(handle_corner=0.0, handle_slant=0.0, handle_segments=0, handle_neck=0.0, handle_ring=0.0,
+                   small_handle=False, handle_near_rim=False)
+    skin = dict(facets=0, noise_amplitude=0.0, noise_seed=0, patches=())
+    for _ in range(400):
+        if family == "classic":
+            p = replace(classic, shape=MugShape(family="classic", **plain, **neutral, **skin))
+        else:
+            body, shape = draw_body(rng, family)
+            handle, extra = draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
+            p = MugParams(**body, **handle, color=classic.color, shape=MugShape(**shape, **extra, **skin))
+            if _body_problem(p) is not None or _handle_problem(p) is not None:
+                continue
+        b = _Body(p)
+        surface = draw_surface(rng, *b.skin_range(), float(b.r_out(np.linspace(0, p.height, 64)).min()),
+                               p.wall, _band(p, b))
+        p = replace(p, shape=replace(p.shape, **surface))
+        if _handle_problem(p) is None:
+            return p
+    raise RuntimeError(f"mug seed {seed}: no valid wide mug in 400 draws")  # never seen in practice
+
+
 def template_mug() -> Instance:
     """The mug template: mid-range parameters, a C handle, no foot or lip."""
     height, fillet, thickness, wall, lip_height = 0.10, 0.005, 0.0075, 0.0045, 0.006
@@ -132,16 +220,19 @@ def template_mug() -> Instance:
     return build_mug(p)
 
 
-def make_mug(seed: int) -> Instance:
-    """The mug of ``seed``: parameters from :func:`sample_mug_params`, built by :func:`build_mug`."""
-    return build_mug(sample_mug_params(seed), seed)
+def make_mug(seed: int, world: str = "wide") -> Instance:
+    """The mug of ``seed`` in ``world``: parameters from :func:`sample_mug_params`, built by
+    :func:`build_mug`."""
+    return build_mug(sample_mug_params(seed, world), seed)
 
 
 # --- body --------------------------------------------------------------------------------------
 
 
 class _Body:
-    """The body profile of a mug (the outer radius is linear in z: r = r_b + (R − r_b)·z/H)."""
+    """The body profile of a mug: the outer radius is linear in z (r = r_b + (R − r_b)·z/H) plus,
+    in the wide world, a bulge and a base flare (:func:`profile_offset`); the inner wall is
+    ``wall`` inside it (radially)."""
 
     def __init__(self, p: MugParams):
         self.p = p
@@ -150,9 +241,38 @@ class _Body:
         self.rim_r = 0.5 * (p.wall + p.lip)  # radius of the rounded rim
         self.z_rim = p.height - self.rim_r
         self.f_in = max(0.0015, 0.6 * p.fillet)
+        self.curved = p.shape is not None and (p.shape.bulge != 0 or p.shape.flare != 0)
+        self.step = WIDE_WALL_STEP if self.curved else WALL_STEP
 
     def r_out(self, z: np.ndarray | float) -> np.ndarray:
-        return self.r_base + self.slope * np.asarray(z, dtype=np.float64)
+        """Outer wall radius (metres) at heights ``z`` (metres), without lip and facets."""
+        r = self.r_base + self.slope * np.asarray(z, dtype=np.float64)
+        return r + profile_offset(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else r
+
+    def dr(self, z: np.ndarray) -> np.ndarray:
+        """dr_out/dz (dimensionless) at heights ``z`` (metres)."""
+        z = np.asarray(z, dtype=np.float64)
+        s = np.full_like(z, self.slope)
+        return s + profile_slope(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else s
+
+    def normal(self, z: float) -> np.ndarray:
+        """Outward unit normal (x, z) of the outer wall at height ``z`` (metres)."""
+        s = float(self.dr(np.array([z]))[0]) if self.curved else self.slope
+        return np.array([1.0, -s]) / np.hypot(1.0, s)
+
+    def wall_gap(self, points: np.ndarray) -> np.ndarray:
+        """Distance (metres) of x–z ``points`` (K×2) from the outer wall, for points beside it."""
+        if not self.curved:
+            return (points - np.array([float(self.r_out(0.0)), 0.0])) @ self.normal(0.0)
+        z = np.linspace(0.0, self.p.height, 240)
+        return distances_to_polyline(points, np.stack([self.r_out(z), z], axis=1), closed=False)
+
+    def skin_range(self) -> tuple[float, float]:
+        """Heights (metres) between which the wide world's surface displacement acts: above the
+        fillet, flare and inner floor, below the rim and its lip."""
+        p = self.p
+        lo = max(p.fillet + p.shape.flare_height, p.bottom + self.f_in)
+        return lo, self.z_rim - (p.lip_height if p.lip > 0 else 0.0)
 
     def wall_rows(self) -> tuple[np.ndarray, int, int]:
         """Heights of the outer wall rows (metres) above the fillet up to the rim, and the row
@@ -165,7 +285,7 @@ class _Body:
         anchors = np.unique(np.concatenate([fixed, *holes]))
         rows = [anchors[:1]]
         for a, b in zip(anchors[:-1], anchors[1:]):
-            k = max(1, int(np.ceil((b - a) / WALL_STEP - 1e-9)))
+            k = max(1, int(np.ceil((b - a) / self.step - 1e-9)))
             rows.append(a + (b - a) * np.arange(1, k + 1) / k)
         z = np.concatenate(rows)
         # Rows from inside a hole were only its own rows, so the hole edges are exact matches.
@@ -210,7 +330,7 @@ class _Body:
         """Inner profile below the rim down to next to the inner pole, and the pole's height."""
         p = self.p
         z_low = p.bottom + self.f_in
-        k = max(1, int(np.ceil((self.z_rim - z_low) / WALL_STEP)))
+        k = max(1, int(np.ceil((self.z_rim - z_low) / self.step)))
         z = self.z_rim - (self.z_rim - z_low) * np.arange(1, k + 1) / k
         pts = list(zip(self.r_out(z) - p.wall, z))
         c = float(self.r_out(z_low)) - p.wall - self.f_in
@@ -225,34 +345,56 @@ class _Body:
 # --- handle ------------------------------------------------------------------------------------
 
 
-def _centreline(p: MugParams, body: _Body) -> tuple[np.ndarray, np.ndarray]:
+def _centreline(p: MugParams, body: _Body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Handle centreline in the x–z plane (K×2, metres, evenly spaced by arc length) and the
-    wall's outward normal (2,)."""
+    wall's outward normals (2,) at the upper and the lower attachment."""
     e_top = np.array([float(body.r_out(p.handle_top)), p.handle_top])
     e_bot = np.array([float(body.r_out(p.handle_bottom)), p.handle_bottom])
-    n_wall = np.array([1.0, -body.slope]) / np.hypot(1.0, body.slope)
-    phi = np.linspace(0.0, np.pi, 1201)
-    s, c = np.sin(phi), np.cos(phi)
-    if p.handle_shape == "D":
-        e = p.handle_exponent
-        g = np.abs(s) ** e
-        tz = 0.5 * (1.0 - np.sign(c) * np.abs(c) ** e)
-    elif p.handle_shape == "ear":
-        g = s * (1.0 + p.handle_skew * c)
-        tz = 0.5 * (1.0 - c) - p.handle_lift * s * s * np.maximum(c, 0.0)
+    n_top, n_bot = body.normal(p.handle_top), body.normal(p.handle_bottom)
+    if p.handle_shape in ("square", "angular", "ring"):
+        dense = _piecewise_line(p, e_top, e_bot, n_top, n_bot)
     else:
-        g = s
-        tz = 0.5 * (1.0 - c)
-    dense = e_top + tz[:, None] * (e_bot - e_top) + p.handle_reach * g[:, None] * n_wall
+        phi = np.linspace(0.0, np.pi, 1201)
+        s, c = np.sin(phi), np.cos(phi)
+        if p.handle_shape == "D":
+            e = p.handle_exponent
+            g = np.abs(s) ** e
+            tz = 0.5 * (1.0 - np.sign(c) * np.abs(c) ** e)
+        elif p.handle_shape == "ear":
+            g = s * (1.0 + p.handle_skew * c)
+            tz = 0.5 * (1.0 - c) - p.handle_lift * s * s * np.maximum(c, 0.0)
+        else:
+            g = s
+            tz = 0.5 * (1.0 - c)
+        n_wall = n_top
+        if not np.array_equal(n_top, n_bot):  # a curved wall: the direction turns with the wall
+            n_wall = (1 - tz)[:, None] * n_top + tz[:, None] * n_bot
+            n_wall = n_wall / np.linalg.norm(n_wall, axis=1, keepdims=True)
+        dense = e_top + tz[:, None] * (e_bot - e_top) + p.handle_reach * g[:, None] * n_wall
     length = float(np.linalg.norm(np.diff(dense, axis=0), axis=1).sum())
     count = max(24, int(np.ceil(length / TUBE_STEP)) + 1)
-    return resample_polyline(dense, count), n_wall
+    return resample_polyline(dense, count), n_top, n_bot
 
 
-def _frames(line: np.ndarray, n_wall: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _piecewise_line(p: MugParams, e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray,
+                    n_bot: np.ndarray) -> np.ndarray:
+    """Dense centreline (x–z, metres) of a square, angular or ring handle: straight pieces and
+    arcs, the corners rounded by ``handle_corner``."""
+    sh = p.shape
+    if p.handle_shape == "ring":
+        pts = ring_points(e_top, e_bot, n_top, n_bot, sh.handle_neck, sh.handle_ring)
+        radii = np.zeros(len(pts))
+        radii[[1, -2]] = sh.handle_corner
+    else:
+        pts = square_points(e_top, e_bot, n_top, n_bot, p.handle_reach, sh.handle_slant, max(3, sh.handle_segments))
+        radii = np.full(len(pts), sh.handle_corner)
+    return rounded_polyline(pts, radii)
+
+
+def _frames(line: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit tangents T and in-plane normals W = T × y (both K×2 in x–z) and arc lengths (K,)."""
     d = np.gradient(line, axis=0)
-    d[0], d[-1] = n_wall, -n_wall
+    d[0], d[-1] = n_top, -n_bot
     t = d / np.linalg.norm(d, axis=1, keepdims=True)
     w = np.stack([-t[:, 1], t[:, 0]], axis=1)  # (Tx, 0, Tz) × (0, 1, 0) = (−Tz, 0, Tx)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
@@ -266,56 +408,101 @@ def _blend_length(p: MugParams) -> float:
 def _hole_polygon(p: MugParams, body: _Body) -> np.ndarray:
     """The handle's hole in the plane y = 0 as a closed polygon in (x, z): the tube's inner edge
     from the upper to the lower attachment, closed along the wall."""
-    line, n_wall = _centreline(p, body)
-    _, w, _ = _frames(line, n_wall)
-    return line - 0.5 * p.handle_thickness * w
+    line, n_top, n_bot = _centreline(p, body)
+    _, w, _ = _frames(line, n_top, n_bot)
+    inner = line - 0.5 * p.handle_thickness * w
+    if not body.curved:
+        return inner
+    z = np.linspace(inner[-1, 1], inner[0, 1], 34)[1:-1]
+    return np.concatenate([inner, np.stack([body.r_out(z), z], axis=1)])
 
 
-def _polygon_centroid(poly: np.ndarray) -> tuple[np.ndarray, float]:
-    x, y = poly[:, 0], poly[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    area = 0.5 * cross.sum()
-    cx = ((x + xn) * cross).sum() / (6 * area)
-    cy = ((y + yn) * cross).sum() / (6 * area)
-    return np.array([cx, cy]), float(abs(area))
+def _hole_columns(p: MugParams, body: _Body) -> int:
+    """Half the number of grid columns across each attachment hole."""
+    dtheta = 2 * np.pi / COLUMNS
+    return max(2, int(round(0.5 * p.handle_width / (float(body.r_out(p.handle_top)) * dtheta))))
 
 
-def _distance_to_polygon(point: np.ndarray, poly: np.ndarray) -> float:
-    a, b = poly, np.roll(poly, -1, axis=0)
-    ab = b - a
-    t = np.clip(((point - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-18), 0, 1)
-    return float(np.linalg.norm(a + t[:, None] * ab - point, axis=1).min())
+def _band(p: MugParams, body: _Body) -> float:
+    """Half-angle (radians) of the handle side's stripe that surface displacement leaves alone."""
+    return (_hole_columns(p, body) + 2) * 2 * np.pi / COLUMNS
 
 
 def _handle_problem(p: MugParams) -> str | None:
     """Why the handle of ``p`` cannot be built (None when it can)."""
     body = _Body(p)
+    lim = _CLASSIC if p.shape is None else _WIDE
     t = p.handle_thickness
-    lo = p.fillet + t / 2 + 0.004
-    hi = body.z_rim - p.lip_height - t / 2 - 0.004
+    if p.shape is None:
+        lo, hi = p.fillet + t / 2 + 0.004, body.z_rim - p.lip_height - t / 2 - 0.004
+    else:
+        lo, hi = _wide_bounds(asdict(p), p.shape.flare_height)(t)
     if not (lo <= p.handle_bottom and p.handle_top <= hi):
         return "attachment outside the straight wall"
-    if p.handle_top - p.handle_bottom < t + 0.02:
+    if p.handle_top - p.handle_bottom < t + lim.span:
         return "attachments too close"
-    line, n_wall = _centreline(p, body)
-    tang, w, s = _frames(line, n_wall)
+    line, n_top, n_bot = _centreline(p, body)
+    tang, w, s = _frames(line, n_top, n_bot)
     b = t / 2
-    if (line[:, 1] + b * np.abs(w[:, 1])).max() > p.height - 0.003:
+    if (line[:, 1] + b * np.abs(w[:, 1])).max() > p.height - lim.rim_clear:
         return "handle above the rim"
     interior = (s > _blend_length(p)) & (s < s[-1] - _blend_length(p))
-    gap = (line - np.array([float(body.r_out(0.0)), 0.0])) @ n_wall
-    if (gap[interior] < b + 0.003).any():
+    if (body.wall_gap(line)[interior] < b + lim.clearance).any():
         return "handle touches the body"
     turn = np.arccos(np.clip((tang[2:] * tang[:-2]).sum(1), -1, 1))
     radius = (s[2:] - s[:-2]) / np.maximum(turn, 1e-12)
     if (radius < 1.4 * b).any():
         return "handle bends too tightly"
     poly = _hole_polygon(p, body)
-    centre, area = _polygon_centroid(poly)
-    if area < 2e-4 or _distance_to_polygon(centre, poly) < 0.004:
+    centre, area = polygon_centroid(poly)
+    if area < lim.hole_area or distance_to_polygon(centre, poly) < lim.hole_inset:
         return "handle hole too small"
+    return None if p.shape is None else _wide_problem(p, body, line, w)
+
+
+def _wide_problem(p: MugParams, body: _Body, line: np.ndarray, w: np.ndarray) -> str | None:
+    """The wide world's extra checks of a handle (centreline ``line``, normals ``w``) and body."""
+    b, sh = 0.5 * p.handle_thickness, p.shape
+    if (line[:, 1] - b * np.abs(w[:, 1])).min() < 0.002:
+        return "handle below the base"
+    if np.hypot(line[:, 0] + b, 0.5 * p.handle_width).max() > MAX_EXTENT:
+        return "handle outside the perception grid"
+    corner = 1.0 / np.cos(np.pi / sh.facets) if sh.facets else 1.0
+    if (float(body.r_out(np.linspace(0, p.height, 64)).max()) + p.lip) * corner + sh.noise_amplitude > MAX_EXTENT:
+        return "body outside the perception grid"
+    if sh.facets and (_hole_columns(p, body) + 1) * 2 * np.pi / COLUMNS > np.pi / sh.facets:
+        return "handle wider than a facet"
     return None
+
+
+def _body_problem(p: MugParams) -> str | None:
+    """Why the wide-world body of ``p`` cannot be built (None when it can)."""
+    body = _Body(p)
+    z = np.linspace(0.0, p.height, 200)
+    r = body.r_out(z)
+    if p.wall > 0.45 * r[z >= p.bottom].min():
+        return "cavity narrower than 55 % of the body"
+    if np.abs(body.dr(z[z >= p.fillet])).max() > 1.0:
+        return "wall too steep"
+    r_fs = float(body.r_out(p.fillet)) - p.fillet
+    if r_fs - (p.foot_width + p.foot_recess if p.foot else 0.0) < 0.006:
+        return "base too small"
+    outer = body.outer_profile()[0]
+    outer = outer[np.flatnonzero(outer[:, 1] == 0.0)[-1]:]  # from the base's rim on, z increases
+    inner = body.inner_profile()[0]
+    if inner[-1, 0] < 0.002 or (np.interp(inner[:, 1], outer[:, 1], outer[:, 0]) - inner[:, 0]).min() < 0.001:
+        return "wall too thin near the base"
+    return None
+
+
+def _shaped_columns(p: MugParams, body: _Body, profile: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """Grid columns (N×M×3, metres) of ``profile`` revolved to ``thetas`` with the wide world's
+    facets and surface displacement (the same field on every profile through a point)."""
+    sh, z = p.shape, profile[:, 1]
+    offset = surface_offset(sh, thetas, z, body.r_out, body.dr, _band(p, body), *body.skin_range())
+    r = facet_scale(thetas, sh.facets)[:, None] * profile[None, :, 0] + offset
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    return np.stack([r * c, r * s, np.broadcast_to(z, r.shape)], axis=-1)
 
 
 # --- assembly ----------------------------------------------------------------------------------
@@ -340,23 +527,26 @@ def _body_with_handle(
 ) -> Mesh:
     thetas = 2 * np.pi * np.arange(COLUMNS) / COLUMNS
     dtheta = thetas[1]
-    k = max(2, int(round(0.5 * p.handle_width / (float(body.r_out(p.handle_top)) * dtheta))))
+    k = _hole_columns(p, body)
     skip = np.zeros((COLUMNS, len(profile) - 1), dtype=bool)
     cols = np.arange(-k, k) % COLUMNS
     for row in (top_row, bottom_row):
         skip[np.ix_(cols, np.arange(row, row + HOLE_ROWS))] = True
-    surf = grid_surface(revolve(profile, thetas), np.array([0, 0, pole_bottom]), np.array([0, 0, pole_top]), skip)
+    columns = revolve(profile, thetas) if p.shape is None else _shaped_columns(p, body, profile, thetas)
+    surf = grid_surface(columns, np.array([0, 0, pole_bottom]), np.array([0, 0, pole_top]), skip)
     upper, lower, uv = _hole_loops(k, top_row, bottom_row)
     loop_a = surf.index[upper[:, 0] % COLUMNS, upper[:, 1]]
     loop_b = surf.index[lower[:, 0] % COLUMNS, lower[:, 1]]
 
-    line, n_wall = _centreline(p, body)
-    _, w, s = _frames(line, n_wall)
+    line, n_top, n_bot = _centreline(p, body)
+    _, w, s = _frames(line, n_top, n_bot)
     phi = np.arctan2(uv[:, 1], uv[:, 0])
     ellipse = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     blend = smoothstep(np.minimum(s, s[-1] - s) / _blend_length(p))[1:-1, None, None]
     a_end = np.where(np.arange(1, len(s) - 1) < len(s) / 2,
                      float(body.r_out(p.handle_top)), float(body.r_out(p.handle_bottom))) * np.sin(k * dtheta)
+    if p.shape is not None:  # a faceted hole's corners lie on the flat face, farther out
+        a_end = a_end * float(facet_scale(k * dtheta, p.shape.facets))
     a = (1 - blend[:, :, 0]) * a_end[:, None] + blend[:, :, 0] * (0.5 * p.handle_width)  # (R, 1)
     coords = (1 - blend) * uv[None] + blend * ellipse[None]  # (R, L, 2): (alpha, beta)
     b = 0.5 * p.handle_thickness
@@ -390,12 +580,22 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     env_profile = np.concatenate([outer, rim_half, cap])
     mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row)
     envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row)
-    centre, _ = _polygon_centroid(_hole_polygon(p, body))
+    centre, _ = polygon_centroid(_hole_polygon(p, body))
     keypoints = {
         "bottom_center": np.array([0.0, 0.0, 0.0]),
         "top_center": np.array([0.0, 0.0, p.height]),
         "handle_center": np.array([centre[0], 0.0, centre[1]]),
     }
-    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(p).items()}
-    params = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in params.items()}
-    return Instance("mug", int(seed), params, mesh, envelope, keypoints, p.color)
+    return Instance("mug", int(seed), _params_dict(p), mesh, envelope, keypoints, p.color)
+
+
+def _params_dict(p: MugParams) -> dict:
+    """``p`` as JSON-serialisable values; a wide mug's MugShape fields join the classic ones
+    with ``world`` = "wide" (a classic mug's dict has only the classic fields)."""
+    fields = asdict(p)
+    shape = fields.pop("shape")
+    if shape is not None:
+        fields.update(world="wide", **shape)
+        fields["patches"] = [list(patch) for patch in shape["patches"]]
+    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in fields.items()}
+    return {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in params.items()}

@@ -1,0 +1,380 @@
+"""Shape helpers of the "wide" mug world: non-linear body profiles, faceted cross-sections,
+scan-like surface displacement, handle curves made of straight pieces and arcs, and the
+sampler of the wide world's body families.
+
+Lengths are metres, angles radians; the object frame is :mod:`kpamctl.synth.mug`'s (z up, base on
+z = 0, handle towards +x). Every function here is a pure function of its arguments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kpamctl.synth.mesh_utils import smoothstep
+
+#: Body families of the wide world and their probabilities.
+FAMILIES = ("classic", "tapered", "barrel", "bellied", "stein", "flared", "waisted")
+FAMILY_P = (0.27, 0.13, 0.13, 0.12, 0.11, 0.12, 0.12)
+#: Handle shapes of the wide world (non-classic families) and their probabilities.
+WIDE_HANDLES = ("C", "D", "ear", "square", "angular", "ring")
+WIDE_HANDLE_P = (0.16, 0.16, 0.14, 0.18, 0.18, 0.18)
+#: Probabilities of the orthogonal modifiers (thick walls: not for classic, always for stein).
+P_THICK, P_FACETS, P_SCAN = 0.3, 0.15, 0.25
+#: Extent over which surface displacement fades in and out, metres.
+FADE = 0.004
+#: Width of a flattened patch's edge, metres.
+PATCH_EDGE = 0.0015
+
+
+@dataclass(frozen=True)
+class MugShape:
+    """What a wide-world mug adds to the classic parameters (metres, radians)."""
+
+    family: str  # one of FAMILIES
+    bulge: float  # radial bulge (+, barrel / bellied) or waist (−) at bulge_z, metres
+    bulge_z: float  # height of the bulge's extremum, fraction of the height
+    flare: float  # extra radius at the base that fades out over flare_height, metres
+    flare_height: float  # metres (0 without flare)
+    thick_wall: bool  # wall drawn from the thick range
+    facets: int  # flat facets around the body (0: round), a facet centred on the handle
+    noise_amplitude: float  # bound of the smooth radial surface noise, metres
+    noise_seed: int  # seed of the noise field's terms
+    patches: tuple[tuple[float, float, float], ...]  # flattened patches (theta rad, z m, radius m)
+    handle_corner: float  # square / angular / ring: corner fillet radius, metres (0 otherwise)
+    handle_slant: float  # angular: outer segment's slant, fraction of the reach (0 otherwise)
+    handle_segments: int  # angular: 3 (trapezoid) or 4 (pointed); 0 otherwise
+    handle_neck: float  # ring: neck length, metres (0 otherwise)
+    handle_ring: float  # ring: loop radius, metres (0 otherwise)
+    small_handle: bool  # reach, thickness and width drawn from the small ranges
+    handle_near_rim: bool  # upper attachment drawn next to the rim
+
+
+# --- profile -----------------------------------------------------------------------------------
+
+
+def _bump_u(t: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Piecewise-linear map of the height fraction t to u in [0, 1] with u(q) = 0.5, and du/dt."""
+    below = t < q
+    u = np.where(below, t / (2 * q), 0.5 + (t - q) / (2 * (1 - q)))
+    du = np.where(below, 1 / (2 * q), 1 / (2 * (1 - q)))
+    return np.clip(u, 0.0, 1.0), du
+
+
+def profile_offset(shape: MugShape, z: np.ndarray | float, height: float, fillet: float) -> np.ndarray:
+    """Radial offset (metres) of the outer wall at heights ``z`` beyond the linear taper: the
+    bulge (zero at the base and the rim, extreme at ``bulge_z``) plus the base flare."""
+    z = np.asarray(z, dtype=np.float64)
+    u, _ = _bump_u(z / height, shape.bulge_z)
+    out = shape.bulge * np.sin(np.pi * u)
+    if shape.flare > 0:
+        out = out + shape.flare * (1.0 - smoothstep((z - fillet) / shape.flare_height))
+    return out
+
+
+def profile_slope(shape: MugShape, z: np.ndarray | float, height: float, fillet: float) -> np.ndarray:
+    """d(profile_offset)/dz (dimensionless) at heights ``z``."""
+    z = np.asarray(z, dtype=np.float64)
+    u, du = _bump_u(z / height, shape.bulge_z)
+    out = shape.bulge * np.pi * np.cos(np.pi * u) * du / height
+    if shape.flare > 0:
+        v = np.clip((z - fillet) / shape.flare_height, 0.0, 1.0)
+        out = out - shape.flare * 6.0 * v * (1.0 - v) / shape.flare_height
+    return out
+
+
+def facet_scale(thetas: np.ndarray | float, facets: int) -> np.ndarray:
+    """Radius factor 1 / cos(local angle) of a regular polygon of ``facets`` flat faces whose
+    apothem is 1, a face centred on theta = 0 (1 everywhere when ``facets`` is 0)."""
+    thetas = np.asarray(thetas, dtype=np.float64)
+    if facets == 0:
+        return np.ones_like(thetas)
+    half = np.pi / facets
+    local = np.mod(thetas + half, 2 * half) - half
+    return 1.0 / np.cos(local)
+
+
+# --- surface displacement ----------------------------------------------------------------------
+
+
+def _noise(shape: MugShape, thetas: np.ndarray, zn: np.ndarray) -> np.ndarray:
+    """Smooth noise (N×M, metres, |value| ≤ noise_amplitude) on angles × normalised heights."""
+    rng = np.random.default_rng([shape.noise_seed, 0x6E6F])
+    terms = 6
+    m = rng.integers(2, 10, terms)
+    f = rng.uniform(0.5, 3.0, terms)
+    a = rng.random(terms)
+    a = a / a.sum()
+    ph, ps = rng.uniform(0, 2 * np.pi, terms), rng.uniform(0, 2 * np.pi, terms)
+    out = np.zeros((len(thetas), len(zn)))
+    for k in range(terms):
+        out += a[k] * np.cos(m[k] * thetas + ph[k])[:, None] * np.cos(np.pi * f[k] * zn + ps[k])[None, :]
+    return shape.noise_amplitude * out
+
+
+def _radial(shape: MugShape, r_out, thetas: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Undisplaced outer radius (N×M, metres) at angles × heights: r_out(z) times the facets."""
+    return facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]
+
+
+def _patch(shape: MugShape, r_out, dr, thetas: np.ndarray, z: np.ndarray,
+           patch: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """Radial offset (N×M, metres, ≤ 0) that flattens the outer surface at angles × heights onto a
+    plane inside it over the patch's disc, and the patch's weight (N×M, 1 on the flat part)."""
+    tc, zc, rho = patch
+    r_c = float(r_out(np.array([zc]))[0])
+    slope = float(dr(np.array([zc]))[0])
+    normal = np.array([np.cos(tc), np.sin(tc), -slope]) / np.hypot(1.0, slope)
+    centre = np.array([r_c * np.cos(tc), r_c * np.sin(tc), zc])
+
+    def heights(th: np.ndarray, zz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        rad = _radial(shape, r_out, th, zz)
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        pts = np.stack([rad * c, rad * s, np.broadcast_to(zz, rad.shape)], axis=-1)
+        dist = np.hypot(r_c * np.angle(np.exp(1j * (th - tc)))[:, None], zz[None, :] - zc)
+        return (pts - centre) @ normal, dist, rad
+
+    grid = np.linspace(-1.0, 1.0, 41)
+    h, d, _ = heights(tc + grid * rho / r_c, zc + grid * rho)
+    plane = float(h[d <= rho].min())
+    _, dist, rad = heights(thetas, z)
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    target = (plane + centre @ normal - z[None, :] * normal[2]) / (c * normal[0] + s * normal[1])
+    weight = np.where(dist < rho + PATCH_EDGE, 1.0 - smoothstep((dist - rho) / PATCH_EDGE), 0.0)
+    return np.where(weight > 0, weight * (target - rad), 0.0), weight
+
+
+def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, r_out, dr, band: float,
+                   z_lo: float, z_hi: float) -> np.ndarray:
+    """Radial displacement (N×M, metres) at angles ``thetas`` × heights ``z`` of a body whose
+    undisplaced outer radius and slope at heights z are ``r_out(z)`` and ``dr(z)``: noise and
+    flattened patches (flat: no noise on them), zero within ``band`` radians of the handle side
+    (theta = 0) and outside heights (z_lo, z_hi). A function of (theta, z) only, so the same on
+    every surface through those points."""
+    noise = np.zeros((len(thetas), len(z)))
+    if shape.noise_amplitude > 0:
+        noise = _noise(shape, thetas, (z - z_lo) / max(z_hi - z_lo, 1e-9))
+    flat, keep = np.zeros_like(noise), np.ones_like(noise)
+    for patch in shape.patches:
+        off, weight = _patch(shape, r_out, dr, thetas, z, patch)
+        flat, keep = flat + off, keep * (1.0 - weight)
+    ang = np.abs(np.angle(np.exp(1j * thetas)))
+    w_theta = smoothstep((ang - band) / 0.3)
+    w_z = smoothstep((z - z_lo) / FADE) * smoothstep((z_hi - z) / FADE)
+    return (noise * keep + flat) * w_theta[:, None] * w_z[None, :]
+
+
+# --- handle curves -----------------------------------------------------------------------------
+
+
+def rounded_polyline(points: np.ndarray, radii: np.ndarray, per_arc: int = 24) -> np.ndarray:
+    """A polyline (K×2) through ``points`` (P×2, metres) with interior corner i replaced by a
+    circular arc of radius ``radii[i]`` (0: kept sharp; shrunk where its segments are short)."""
+    out = [points[0]]
+    for i in range(1, len(points) - 1):
+        a, v, b = points[i - 1], points[i], points[i + 1]
+        u1, u2 = v - a, b - v
+        l1, l2 = np.linalg.norm(u1), np.linalg.norm(u2)
+        u1, u2 = u1 / l1, u2 / l2
+        turn = float(np.arccos(np.clip(u1 @ u2, -1.0, 1.0)))
+        if radii[i] <= 0 or turn < 1e-6:
+            out.append(v)
+            continue
+        tan_len = min(radii[i] * np.tan(turn / 2), 0.45 * min(l1, l2))
+        r = tan_len / np.tan(turn / 2)
+        side = np.sign(u1[0] * u2[1] - u1[1] * u2[0])
+        normal = side * np.array([-u1[1], u1[0]])
+        centre = v - tan_len * u1 + r * normal
+        start = np.arctan2(*(v - tan_len * u1 - centre)[::-1])
+        ang = start + side * turn * np.arange(per_arc + 1) / per_arc
+        out.extend(centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1))
+    out.append(points[-1])
+    return np.asarray(out)
+
+
+def square_points(e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray,
+                  reach: float, slant: float, segments: int) -> np.ndarray:
+    """Control polygon (x–z, metres) of a square (slant 0, 3 segments) or angular handle."""
+    p1 = e_top + reach * (1 + slant) * n_top
+    p3 = e_bot + reach * (1 - slant) * n_bot
+    if segments == 4:
+        mid = 0.5 * (e_top + e_bot) + reach * 0.5 * (n_top + n_bot)
+        p1, p3 = e_top + 0.55 * reach * n_top, e_bot + 0.55 * reach * n_bot
+        return np.array([e_top, p1, mid, p3, e_bot])
+    return np.array([e_top, p1, p3, e_bot])
+
+
+def _tangent_point(point: np.ndarray, centre: np.ndarray, rho: float, leaving: bool) -> np.ndarray:
+    """Where a line from ``point`` touches the circle (centre, rho) so that the circle is run
+    clockwise in x–z after it (``leaving`` False: before it)."""
+    d = point - centre
+    dist = np.linalg.norm(d)
+    beta = np.arccos(rho / dist)
+    base = np.arctan2(d[1], d[0])
+    for sgn in (1.0, -1.0):
+        a = base + sgn * beta
+        t = centre + rho * np.array([np.cos(a), np.sin(a)])
+        cw = np.array([np.sin(a), -np.cos(a)])
+        if ((t - point) @ cw > 0) == (not leaving):
+            return t
+    raise ValueError("no tangent point")  # unreachable: one of the two always runs each way
+
+
+def ring_points(e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray,
+                neck: float, rho: float) -> np.ndarray:
+    """Polyline (x–z, metres) of a ring handle: a neck out of each attachment, tangent lines to a
+    circle of radius ``rho``, and the circle's far side run clockwise between them."""
+    a, b = e_top + neck * n_top, e_bot + neck * n_bot
+    half = 0.5 * np.linalg.norm(a - b)
+    n_mid = (n_top + n_bot) / np.linalg.norm(n_top + n_bot)
+    d = np.sqrt(max((1.25 * rho) ** 2 - half**2, (0.3 * rho) ** 2))
+    centre = 0.5 * (a + b) + d * n_mid
+    t1, t2 = _tangent_point(a, centre, rho, False), _tangent_point(b, centre, rho, True)
+    a1, a2 = np.arctan2(*(t1 - centre)[::-1]), np.arctan2(*(t2 - centre)[::-1])
+    sweep = np.mod(a1 - a2, 2 * np.pi)
+    ang = a1 - sweep * np.arange(1, 48) / 48
+    arc = centre + rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    return np.concatenate([[e_top, a, t1], arc, [t2, b, e_bot]])
+
+
+# --- polygons ----------------------------------------------------------------------------------
+
+
+def polygon_centroid(poly: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centroid (2,) and area (m²) of a closed polygon (K×2, metres)."""
+    x, y = poly[:, 0], poly[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = 0.5 * cross.sum()
+    cx = ((x + xn) * cross).sum() / (6 * area)
+    cy = ((y + yn) * cross).sum() / (6 * area)
+    return np.array([cx, cy]), float(abs(area))
+
+
+def distance_to_polygon(point: np.ndarray, poly: np.ndarray) -> float:
+    """Distance (metres) of ``point`` (2,) to the closed polygon ``poly`` (K×2)."""
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(((point - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-18), 0, 1)
+    return float(np.linalg.norm(a + t[:, None] * ab - point, axis=1).min())
+
+
+def distances_to_polyline(points: np.ndarray, line: np.ndarray, closed: bool) -> np.ndarray:
+    """Distance (metres) of each of ``points`` (K×2) to the polyline ``line`` (P×2)."""
+    a = line if closed else line[:-1]
+    b = np.roll(line, -1, axis=0) if closed else line[1:]
+    ab = b - a
+    ap = points[:, None, :] - a[None]
+    t = np.clip((ap * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18)[None], 0, 1)
+    return np.linalg.norm(ap - t[..., None] * ab[None], axis=-1).min(axis=1)
+
+
+# --- sampling ----------------------------------------------------------------------------------
+
+
+def _pick(rng: np.random.Generator, names: tuple[str, ...], p: tuple[float, ...]) -> str:
+    return names[int(rng.choice(len(names), p=np.asarray(p) / sum(p)))]
+
+
+def draw_family(rng: np.random.Generator) -> str:
+    """A body family drawn with :data:`FAMILY_P`."""
+    return _pick(rng, FAMILIES, FAMILY_P)
+
+
+def _family_profile(rng: np.random.Generator, family: str) -> dict:
+    """radius, taper, height (metres) and the profile's bulge / flare for ``family``."""
+    radius, taper, height = rng.uniform(0.032, 0.052), rng.uniform(-0.08, 0.15), rng.uniform(0.07, 0.13)
+    out = dict(bulge=0.0, bulge_z=0.5, flare=0.0, flare_height=0.0)
+    if family == "tapered":
+        taper = rng.uniform(0.2, 0.42) if rng.random() < 0.6 else rng.uniform(-0.35, -0.1)
+        height = rng.uniform(0.06, 0.13)
+    elif family == "barrel":
+        out.update(bulge=radius * rng.uniform(0.08, 0.2), bulge_z=rng.uniform(0.4, 0.6))
+    elif family == "bellied":
+        out.update(bulge=radius * rng.uniform(0.1, 0.25), bulge_z=rng.uniform(0.2, 0.35))
+    elif family == "waisted":
+        out.update(bulge=-radius * rng.uniform(0.06, 0.15), bulge_z=rng.uniform(0.35, 0.6))
+    elif family == "stein":
+        radius, taper, height = rng.uniform(0.036, 0.05), rng.uniform(-0.06, 0.06), rng.uniform(0.12, 0.15)
+    if family == "flared" or (family == "stein" and rng.random() < 0.4):
+        big = family == "flared"
+        out.update(flare=rng.uniform(0.003, 0.010) if big else rng.uniform(0.002, 0.005),
+                   flare_height=rng.uniform(0.008, 0.025) if big else rng.uniform(0.006, 0.012))
+    return dict(radius=radius, taper=taper, height=height, **out)
+
+
+def draw_body(rng: np.random.Generator, family: str) -> tuple[dict, dict]:
+    """(MugParams body fields, MugShape body fields) of a non-classic ``family``; lengths metres."""
+    prof = _family_profile(rng, family)
+    thick = family == "stein" or bool(rng.random() < P_THICK)
+    wall = rng.uniform(0.008 if family == "stein" else 0.006, 0.015) if thick else rng.uniform(0.002, 0.006)
+    foot = bool(rng.random() < 0.4)
+    recess = rng.uniform(0.0015, 0.003) if foot else 0.0
+    bottom = max(rng.uniform(0.006, 0.016) if thick else rng.uniform(0.004, 0.010), recess + 0.003)
+    lip = rng.uniform(0.001, 0.004) if rng.random() < (0.6 if family == "stein" else 0.45) else 0.0
+    body = dict(radius=prof.pop("radius"), taper=prof.pop("taper"), height=prof.pop("height"), wall=wall,
+                bottom=bottom, fillet=rng.uniform(0.002, 0.010 if thick else 0.008), foot=foot,
+                foot_recess=recess, foot_width=rng.uniform(0.005, 0.010), lip=lip,
+                lip_height=rng.uniform(0.004, 0.012))
+    return body, dict(family=family, thick_wall=thick, **prof)
+
+
+def draw_surface(rng: np.random.Generator, z_lo: float, z_hi: float, r_min: float, wall: float,
+                 band: float) -> dict:
+    """MugShape's facet and scan fields: facets, noise and flattened patches placed between
+    heights z_lo and z_hi (metres) away from the handle band (radians)."""
+    facets = int(rng.integers(6, 15)) if rng.random() < P_FACETS else 0
+    out = dict(facets=facets, noise_amplitude=0.0, noise_seed=0, patches=())
+    if rng.random() >= P_SCAN:
+        return out
+    limit = min(0.0008, wall / 4)
+    out.update(noise_amplitude=rng.uniform(0.3, 1.0) * limit, noise_seed=int(rng.integers(2**31)))
+    rho_max = min(0.010, np.sqrt(2 * r_min * limit))
+    patches: list[tuple[float, float, float]] = []
+    for _ in range(int(rng.integers(0, 4))):
+        rho = rng.uniform(0.6, 1.0) * rho_max
+        lo, hi = z_lo + rho + 2 * FADE, z_hi - rho - 2 * FADE
+        if hi <= lo or rho < 0.004:
+            break
+        theta = rng.choice([-1.0, 1.0]) * rng.uniform(band + 0.5, np.pi)
+        zc = rng.uniform(lo, hi)
+        if all(np.hypot(r_min * np.angle(np.exp(1j * (theta - t))), zc - z) > r + rho + 2 * PATCH_EDGE
+               for t, z, r in patches):
+            patches.append((float(theta), float(zc), float(rho)))
+    out["patches"] = tuple(patches)
+    return out
+
+
+def draw_handle(rng: np.random.Generator, bounds, thin_span: float) -> tuple[dict, dict]:
+    """(MugParams handle fields, MugShape handle fields) of a wide-world handle. ``bounds(t)``
+    gives the lowest and highest attachment centre (metres) for a tube thickness t (metres);
+    ``thin_span`` is the least attachment distance beyond the thickness (metres)."""
+    name = _pick(rng, WIDE_HANDLES, WIDE_HANDLE_P)
+    small, near_rim = bool(rng.random() < 0.2), bool(rng.random() < 0.25)
+    t = rng.uniform(0.0035, 0.006) if small else rng.uniform(0.005, 0.011)
+    lo, hi = bounds(t)
+    top = hi - rng.uniform(0.0, 0.08) * (hi - lo) if near_rim else lo + rng.uniform(0.6, 1.0) * (hi - lo)
+    if small or name == "ring":
+        bot = max(lo, top - t - rng.uniform(thin_span, thin_span + 0.025))
+    else:
+        bot = lo + rng.uniform(0.0, 0.4) * (hi - lo)
+    reach = rng.uniform(0.010, 0.018) if small else rng.uniform(0.018, 0.035)
+    width = rng.uniform(0.006, 0.010) if small else rng.uniform(0.008, 0.018)
+    extra = dict(handle_corner=0.0, handle_slant=0.0, handle_segments=0, handle_neck=0.0, handle_ring=0.0)
+    if name == "square":
+        extra["handle_corner"] = max(rng.uniform(0.25, 0.45) * min(reach, 0.5 * (top - bot)), 0.8 * t)
+    elif name == "angular":
+        extra.update(handle_corner=max(rng.uniform(0.003, 0.006), 0.8 * t), handle_slant=rng.uniform(-0.35, 0.35),
+                     handle_segments=int(rng.integers(3, 5)))
+    elif name == "ring":
+        rho = rng.uniform(0.006, 0.010) if small else rng.uniform(0.008, 0.016)
+        neck, half = rng.uniform(0.002, 0.006), 0.5 * (top - bot)
+        extra.update(handle_corner=max(rng.uniform(0.002, 0.004), 0.8 * t), handle_neck=neck, handle_ring=rho)
+        reach = neck + rho + np.sqrt(max((1.25 * rho) ** 2 - half**2, (0.3 * rho) ** 2))
+    handle = dict(handle_shape=name, handle_top=float(top), handle_bottom=float(bot), handle_reach=float(reach),
+                  handle_thickness=t, handle_width=width,
+                  handle_exponent=rng.uniform(0.45, 0.7) if name == "D" else 1.0,
+                  handle_skew=rng.uniform(0.25, 0.5) if name == "ear" else 0.0,
+                  handle_lift=rng.uniform(0.1, 0.3) if name == "ear" else 0.0)
+    return handle, dict(small_handle=small, handle_near_rim=near_rim, **extra)
