@@ -189,6 +189,8 @@ def _sample_wide(seed: int, classic: MugParams) -> MugParams:
     neutral = dict(handle_corner=0.0, handle_slant=0.0, handle_segments=0, handle_neck=0.0, handle_ring=0.0,
                    small_handle=False, handle_near_rim=False)
     skin = dict(facets=0, noise_amplitude=0.0, noise_seed=0, patches=())
+    if family == "classic" and _handle_problem(replace(classic, shape=MugShape(family="classic", **plain, **neutral, **skin))):
+        family = draw_family(rng, classic=False)  # the classic design does not fit the perception grid
     for _ in range(400):
         if family == "classic":
             p = replace(classic, shape=MugShape(family="classic", **plain, **neutral, **skin))

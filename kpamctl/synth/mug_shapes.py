@@ -16,7 +16,7 @@ from kpamctl.synth.mesh_utils import smoothstep
 
 #: Body families of the wide world and their probabilities.
 FAMILIES = ("classic", "tapered", "barrel", "bellied", "stein", "flared", "waisted")
-FAMILY_P = (0.27, 0.13, 0.13, 0.12, 0.11, 0.12, 0.12)
+FAMILY_P = (0.31, 0.12, 0.12, 0.12, 0.11, 0.11, 0.11)
 #: Handle shapes of the wide world (non-classic families) and their probabilities.
 WIDE_HANDLES = ("C", "D", "ear", "square", "angular", "ring")
 WIDE_HANDLE_P = (0.16, 0.16, 0.14, 0.18, 0.18, 0.18)
@@ -277,9 +277,9 @@ def _pick(rng: np.random.Generator, names: tuple[str, ...], p: tuple[float, ...]
     return names[int(rng.choice(len(names), p=np.asarray(p) / sum(p)))]
 
 
-def draw_family(rng: np.random.Generator) -> str:
-    """A body family drawn with :data:`FAMILY_P`."""
-    return _pick(rng, FAMILIES, FAMILY_P)
+def draw_family(rng: np.random.Generator, classic: bool = True) -> str:
+    """A body family drawn with :data:`FAMILY_P` (without "classic" when ``classic`` is False)."""
+    return _pick(rng, FAMILIES[1:], FAMILY_P[1:]) if not classic else _pick(rng, FAMILIES, FAMILY_P)
 
 
 def _family_profile(rng: np.random.Generator, family: str) -> dict:
