@@ -26,6 +26,8 @@ P_THICK, P_FACETS, P_SCAN = 0.3, 0.15, 0.25
 FADE = 0.004
 #: Width of a flattened patch's edge, metres.
 PATCH_EDGE = 0.0015
+#: Bow of a handle's straight pieces, fraction of their length.
+BOW = 0.01
 
 
 @dataclass(frozen=True)
@@ -190,6 +192,22 @@ def rounded_polyline(points: np.ndarray, radii: np.ndarray, per_arc: int = 24) -
         ang = start + side * turn * np.arange(per_arc + 1) / per_arc
         out.extend(centre + r * np.stack([np.cos(ang), np.sin(ang)], axis=1))
     out.append(points[-1])
+    return _bowed(np.asarray(out))
+
+
+def _bowed(line: np.ndarray) -> np.ndarray:
+    """``line`` (K×2) with every piece longer than 2 mm bowed to the right of travel by BOW of its
+    length: a straight tube would have exactly coplanar neighbouring faces, which trip
+    self-intersection tests."""
+    out = [line[0]]
+    u = np.arange(1, 16) / 16
+    for a, b in zip(line[:-1], line[1:]):
+        seg = b - a
+        length = float(np.linalg.norm(seg))
+        if length > 0.002:
+            right = np.array([seg[1], -seg[0]]) / length
+            out.extend(a + u[:, None] * seg + (BOW * length * np.sin(np.pi * u))[:, None] * right)
+        out.append(b)
     return np.asarray(out)
 
 
