@@ -1,9 +1,6 @@
-"""Procedural mugs: a body of revolution with a handle swept along a curve.
-
-Two worlds (``world`` argument): "classic", the original generator (a linearly tapered body, C, D
-or ear handles), and "wide", which mixes the classic design with more body families (strong
-tapers, barrel, bellied, stein, flared base, waisted), square / angular / ring / small handles,
-thick walls, faceted cross-sections and scan-like surfaces (see :mod:`kpamctl.synth.mug_shapes`).
+"""Procedural mugs: a body of revolution with a handle swept along a curve. World "classic": a
+linearly tapered body, C, D or ear handles; world "wide" adds body families, handle shapes, thick
+walls, facets and scan-like surfaces (:mod:`kpamctl.synth.mug_shapes`).
 
 Object frame: metres, z up, the base on z = 0, body axis on z, handle towards +x (in the x–z
 plane). The body profile is revolved over :data:`COLUMNS` angles; the handle tube starts and ends
@@ -28,43 +25,14 @@ from typing import NamedTuple
 import numpy as np
 
 from kpamctl.synth.instance import Instance
-from kpamctl.synth.mesh_utils import (
-    Mesh,
-    grid_surface,
-    orient_like,
-    resample_polyline,
-    revolve,
-    smoothstep,
-    tube_faces,
-)
-from kpamctl.synth.mug_shapes import (
-    MugShape,
-    distance_to_polygon,
-    distances_to_polyline,
-    draw_body,
-    draw_family,
-    draw_handle,
-    draw_surface,
-    facet_scale,
-    polygon_centroid,
-    profile_offset,
-    profile_slope,
-    ring_points,
-    rounded_polyline,
-    square_points,
-    surface_offset,
-)
+from kpamctl.synth.mesh_utils import Mesh, grid_surface, orient_like, resample_polyline, revolve, smoothstep, tube_faces
+from kpamctl.synth import mug_shapes as ms
+from kpamctl.synth.mug_shapes import HOLE_ROWS, MugShape, WallProfile
 
 #: Angular resolution of the body (columns around the axis).
 COLUMNS = 96
-#: Quad rows across each handle attachment hole.
-HOLE_ROWS = 4
-#: Longest row spacing along the body walls, metres.
-WALL_STEP = 0.004
 #: Arc-length spacing of the handle tube's rings, metres.
 TUBE_STEP = 0.0025
-#: Row spacing of the wide world's walls (curved profiles), metres.
-WIDE_WALL_STEP = 0.0025
 HANDLE_SHAPES = ("C", "D", "ear")
 _WORLDS = ("classic", "wide")
 #: Farthest a wide-world vertex may be from the z axis in x–y (the perception grid), metres.
@@ -103,14 +71,15 @@ class MugParams:
 
 
 class _Limits(NamedTuple):
-    """Handle validity thresholds, metres (area m²)."""
-
-    margin: float  # attachment centre to the fillet / rim zone, beyond half the thickness
-    span: float  # least attachment distance beyond the thickness
-    rim_clear: float  # tube top below the rim top
-    clearance: float  # tube surface to the wall
+    """Handle validity thresholds (metres, area m²): attachment centre to the fillet / rim zone
+    beyond half the thickness, least attachment distance beyond the thickness, tube top below the
+    rim top, tube to wall, hole area, hole centroid to the hole's edge."""
+    margin: float
+    span: float
+    rim_clear: float
+    clearance: float
     hole_area: float
-    hole_inset: float  # hole centroid to the hole's edge
+    hole_inset: float
 
 
 _CLASSIC = _Limits(0.004, 0.02, 0.003, 0.003, 2e-4, 0.004)
@@ -184,24 +153,20 @@ def _sample_wide(seed: int, classic: MugParams) -> MugParams:
     """The wide world's parameters of ``seed``: a family and modifiers from their own stream;
     the classic family keeps ``classic``'s parameters."""
     rng = np.random.default_rng([int(seed), _SALT, 2])
-    family = draw_family(rng)
-    plain = dict(bulge=0.0, bulge_z=0.5, flare=0.0, flare_height=0.0, thick_wall=False)
-    neutral = dict(handle_corner=0.0, handle_slant=0.0, handle_segments=0, handle_neck=0.0, handle_ring=0.0,
-                   small_handle=False, handle_near_rim=False)
-    skin = dict(facets=0, noise_amplitude=0.0, noise_seed=0, patches=())
-    if family == "classic" and _handle_problem(replace(classic, shape=MugShape(family="classic", **plain, **neutral, **skin))):
-        family = draw_family(rng, classic=False)  # the classic design does not fit the perception grid
+    family = ms.draw_family(rng)
+    if family == "classic" and _handle_problem(replace(classic, shape=MugShape(family="classic"))):
+        family = ms.draw_family(rng, classic=False)  # the classic design does not fit the perception grid
     for _ in range(400):
         if family == "classic":
-            p = replace(classic, shape=MugShape(family="classic", **plain, **neutral, **skin))
+            p = replace(classic, shape=MugShape(family="classic"))
         else:
-            body, shape = draw_body(rng, family)
-            handle, extra = draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
-            p = MugParams(**body, **handle, color=classic.color, shape=MugShape(**shape, **extra, **skin))
+            body, shape = ms.draw_body(rng, family)
+            handle, extra = ms.draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
+            p = MugParams(**body, **handle, color=classic.color, shape=MugShape(**shape, **extra))
             if _body_problem(p) is not None or _handle_problem(p) is not None:
                 continue
-        b = _Body(p)
-        surface = draw_surface(rng, *b.skin_range(), float(b.r_out(np.linspace(0, p.height, 64)).min()),
+        b = WallProfile(p)
+        surface = ms.draw_surface(rng, *b.skin_range(), float(b.r_out(np.linspace(0, p.height, 64)).min()),
                                p.wall, _band(p, b))
         p = replace(p, shape=replace(p.shape, **surface))
         if _handle_problem(p) is None:
@@ -228,126 +193,8 @@ def make_mug(seed: int, world: str = "wide") -> Instance:
     return build_mug(sample_mug_params(seed, world), seed)
 
 
-# --- body --------------------------------------------------------------------------------------
 
-
-class _Body:
-    """The body profile of a mug: the outer radius is linear in z (r = r_b + (R − r_b)·z/H) plus,
-    in the wide world, a bulge and a base flare (:func:`profile_offset`); the inner wall is
-    ``wall`` inside it (radially)."""
-
-    def __init__(self, p: MugParams):
-        self.p = p
-        self.r_base = p.radius * (1.0 - p.taper)
-        self.slope = (p.radius - self.r_base) / p.height  # dr/dz of the outer wall
-        self.rim_r = 0.5 * (p.wall + p.lip)  # radius of the rounded rim
-        self.z_rim = p.height - self.rim_r
-        self.f_in = max(0.0015, 0.6 * p.fillet)
-        self.curved = p.shape is not None and (p.shape.bulge != 0 or p.shape.flare != 0)
-        self.step = WIDE_WALL_STEP if self.curved else WALL_STEP
-
-    def r_out(self, z: np.ndarray | float) -> np.ndarray:
-        """Outer wall radius (metres) at heights ``z`` (metres), without lip and facets."""
-        r = self.r_base + self.slope * np.asarray(z, dtype=np.float64)
-        return r + profile_offset(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else r
-
-    def dr(self, z: np.ndarray) -> np.ndarray:
-        """dr_out/dz (dimensionless) at heights ``z`` (metres)."""
-        z = np.asarray(z, dtype=np.float64)
-        s = np.full_like(z, self.slope)
-        return s + profile_slope(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else s
-
-    def normal(self, z: float) -> np.ndarray:
-        """Outward unit normal (x, z) of the outer wall at height ``z`` (metres)."""
-        s = float(self.dr(np.array([z]))[0]) if self.curved else self.slope
-        return np.array([1.0, -s]) / np.hypot(1.0, s)
-
-    def wall_gap(self, points: np.ndarray) -> np.ndarray:
-        """Distance (metres) of x–z ``points`` (K×2) from the outer wall, for points beside it."""
-        if not self.curved:
-            return (points - np.array([float(self.r_out(0.0)), 0.0])) @ self.normal(0.0)
-        z = np.linspace(0.0, self.p.height, 240)
-        return distances_to_polyline(points, np.stack([self.r_out(z), z], axis=1), closed=False)
-
-    def skin_range(self) -> tuple[float, float]:
-        """Heights (metres) between which the wide world's surface displacement acts: above the
-        fillet, flare and inner floor, below the rim and its lip."""
-        p = self.p
-        lo = max(p.fillet + p.shape.flare_height, p.bottom + self.f_in)
-        return lo, self.z_rim - (p.lip_height if p.lip > 0 else 0.0)
-
-    def wall_rows(self) -> tuple[np.ndarray, int, int]:
-        """Heights of the outer wall rows (metres) above the fillet up to the rim, and the row
-        index (in this array) of the lower edge of the upper and lower handle holes."""
-        p, t = self.p, self.p.handle_thickness
-        fixed = [p.fillet, self.z_rim]
-        if p.lip > 0:
-            fixed.append(self.z_rim - p.lip_height)
-        holes = [c - t / 2 + t * np.arange(HOLE_ROWS + 1) / HOLE_ROWS for c in (p.handle_top, p.handle_bottom)]
-        anchors = np.unique(np.concatenate([fixed, *holes]))
-        rows = [anchors[:1]]
-        for a, b in zip(anchors[:-1], anchors[1:]):
-            k = max(1, int(np.ceil((b - a) / self.step - 1e-9)))
-            rows.append(a + (b - a) * np.arange(1, k + 1) / k)
-        z = np.concatenate(rows)
-        # Rows from inside a hole were only its own rows, so the hole edges are exact matches.
-        top = int(np.argmin(np.abs(z - holes[0][0])))
-        bot = int(np.argmin(np.abs(z - holes[1][0])))
-        return z[1:], top - 1, bot - 1  # the first row (z = fillet) is the fillet's last point
-
-    def outer_profile(self) -> tuple[np.ndarray, float, int, int, int]:
-        """Outer profile points [(r, z)] from next to the bottom pole up to the rim start, the
-        bottom pole's height, the index of the first wall row, and the hole rows' indices."""
-        p = self.p
-        nb, nf = 5, 5
-        pts: list[tuple[float, float]] = []
-        r_fs = float(self.r_out(p.fillet)) - p.fillet  # where the base meets the fillet
-        if p.foot:
-            r_fi = r_fs - p.foot_width
-            pts += [(r_fi * k / nb, p.foot_recess) for k in range(1, nb + 1)]
-            pts.append((r_fi + p.foot_recess, 0.0))  # 45° chamfer down to the ring
-            pole_z = p.foot_recess
-        else:
-            pts += [(r_fs * k / nb, 0.0) for k in range(1, nb)]
-            pole_z = 0.0
-        pts.append((r_fs, 0.0))
-        for k in range(1, nf + 1):
-            a = -0.5 * np.pi * (1 - k / nf)
-            pts.append((r_fs + p.fillet * np.cos(a), p.fillet + p.fillet * np.sin(a)))
-        z_wall, top, bot = self.wall_rows()
-        first_wall = len(pts)
-        bead = p.lip * smoothstep((z_wall - (self.z_rim - p.lip_height)) / p.lip_height) if p.lip > 0 else 0.0
-        pts += list(zip(self.r_out(z_wall) + bead, z_wall))
-        return np.array(pts), pole_z, first_wall, first_wall + top, first_wall + bot
-
-    def rim(self, upto: float) -> np.ndarray:
-        """Points of the rounded rim from the outer side (angle 0) to angle ``upto`` (radians)."""
-        c = float(self.r_out(self.z_rim)) + self.p.lip - self.rim_r
-        n = 8
-        a = np.pi * np.arange(1, n + 1) / n
-        a = a[a <= upto + 1e-12]
-        return np.stack([c + self.rim_r * np.cos(a), self.z_rim + self.rim_r * np.sin(a)], axis=1)
-
-    def inner_profile(self) -> tuple[np.ndarray, float]:
-        """Inner profile below the rim down to next to the inner pole, and the pole's height."""
-        p = self.p
-        z_low = p.bottom + self.f_in
-        k = max(1, int(np.ceil((self.z_rim - z_low) / self.step)))
-        z = self.z_rim - (self.z_rim - z_low) * np.arange(1, k + 1) / k
-        pts = list(zip(self.r_out(z) - p.wall, z))
-        c = float(self.r_out(z_low)) - p.wall - self.f_in
-        nf, nb = 5, 5
-        for j in range(1, nf + 1):
-            a = -0.5 * np.pi * j / nf
-            pts.append((c + self.f_in * np.cos(a), z_low + self.f_in * np.sin(a)))
-        pts += [(c * (1 - j / nb), p.bottom) for j in range(1, nb)]
-        return np.array(pts), p.bottom
-
-
-# --- handle ------------------------------------------------------------------------------------
-
-
-def _centreline(p: MugParams, body: _Body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _centreline(p: MugParams, body: WallProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Handle centreline in the x–z plane (K×2, metres, evenly spaced by arc length) and the
     wall's outward normals (2,) at the upper and the lower attachment."""
     e_top = np.array([float(body.r_out(p.handle_top)), p.handle_top])
@@ -384,13 +231,13 @@ def _piecewise_line(p: MugParams, e_top: np.ndarray, e_bot: np.ndarray, n_top: n
     arcs, the corners rounded by ``handle_corner``."""
     sh = p.shape
     if p.handle_shape == "ring":
-        pts = ring_points(e_top, e_bot, n_top, n_bot, sh.handle_neck, sh.handle_ring)
+        pts = ms.ring_points(e_top, e_bot, n_top, n_bot, sh.handle_neck, sh.handle_ring)
         radii = np.zeros(len(pts))
         radii[[1, -2]] = sh.handle_corner
     else:
-        pts = square_points(e_top, e_bot, n_top, n_bot, p.handle_reach, sh.handle_slant, max(3, sh.handle_segments))
+        pts = ms.square_points(e_top, e_bot, n_top, n_bot, p.handle_reach, sh.handle_slant, max(3, sh.handle_segments))
         radii = np.full(len(pts), sh.handle_corner)
-    return rounded_polyline(pts, radii)
+    return ms.rounded_polyline(pts, radii)
 
 
 def _frames(line: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -407,7 +254,7 @@ def _blend_length(p: MugParams) -> float:
     return max(0.006, 1.5 * p.handle_thickness)
 
 
-def _hole_polygon(p: MugParams, body: _Body) -> np.ndarray:
+def _hole_polygon(p: MugParams, body: WallProfile) -> np.ndarray:
     """The handle's hole in the plane y = 0 as a closed polygon in (x, z): the tube's inner edge
     from the upper to the lower attachment, closed along the wall."""
     line, n_top, n_bot = _centreline(p, body)
@@ -419,20 +266,20 @@ def _hole_polygon(p: MugParams, body: _Body) -> np.ndarray:
     return np.concatenate([inner, np.stack([body.r_out(z), z], axis=1)])
 
 
-def _hole_columns(p: MugParams, body: _Body) -> int:
+def _hole_columns(p: MugParams, body: WallProfile) -> int:
     """Half the number of grid columns across each attachment hole."""
     dtheta = 2 * np.pi / COLUMNS
     return max(2, int(round(0.5 * p.handle_width / (float(body.r_out(p.handle_top)) * dtheta))))
 
 
-def _band(p: MugParams, body: _Body) -> float:
+def _band(p: MugParams, body: WallProfile) -> float:
     """Half-angle (radians) of the handle side's stripe that surface displacement leaves alone."""
     return (_hole_columns(p, body) + 2) * 2 * np.pi / COLUMNS
 
 
 def _handle_problem(p: MugParams) -> str | None:
     """Why the handle of ``p`` cannot be built (None when it can)."""
-    body = _Body(p)
+    body = WallProfile(p)
     lim = _CLASSIC if p.shape is None else _WIDE
     t = p.handle_thickness
     if p.shape is None:
@@ -456,13 +303,13 @@ def _handle_problem(p: MugParams) -> str | None:
     if (radius < 1.4 * b).any():
         return "handle bends too tightly"
     poly = _hole_polygon(p, body)
-    centre, area = polygon_centroid(poly)
-    if area < lim.hole_area or distance_to_polygon(centre, poly) < lim.hole_inset:
+    centre, area = ms.polygon_centroid(poly)
+    if area < lim.hole_area or ms.distance_to_polygon(centre, poly) < lim.hole_inset:
         return "handle hole too small"
     return None if p.shape is None else _wide_problem(p, body, line, w)
 
 
-def _wide_problem(p: MugParams, body: _Body, line: np.ndarray, w: np.ndarray) -> str | None:
+def _wide_problem(p: MugParams, body: WallProfile, line: np.ndarray, w: np.ndarray) -> str | None:
     """The wide world's extra checks of a handle (centreline ``line``, normals ``w``) and body."""
     b, sh = 0.5 * p.handle_thickness, p.shape
     if (line[:, 1] - b * np.abs(w[:, 1])).min() < 0.002:
@@ -479,7 +326,7 @@ def _wide_problem(p: MugParams, body: _Body, line: np.ndarray, w: np.ndarray) ->
 
 def _body_problem(p: MugParams) -> str | None:
     """Why the wide-world body of ``p`` cannot be built (None when it can)."""
-    body = _Body(p)
+    body = WallProfile(p)
     z = np.linspace(0.0, p.height, 200)
     r = body.r_out(z)
     if p.wall > 0.45 * r[z >= p.bottom].min():
@@ -497,17 +344,15 @@ def _body_problem(p: MugParams) -> str | None:
     return None
 
 
-def _shaped_columns(p: MugParams, body: _Body, profile: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+def _shaped_columns(p: MugParams, body: WallProfile, profile: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     """Grid columns (N×M×3, metres) of ``profile`` revolved to ``thetas`` with the wide world's
     facets and surface displacement (the same field on every profile through a point)."""
     sh, z = p.shape, profile[:, 1]
-    offset = surface_offset(sh, thetas, z, body.r_out, body.dr, _band(p, body), *body.skin_range())
-    r = facet_scale(thetas, sh.facets)[:, None] * profile[None, :, 0] + offset
+    offset = ms.surface_offset(sh, thetas, z, body.r_out, body.dr, _band(p, body), *body.skin_range())
+    r = ms.facet_scale(thetas, sh.facets)[:, None] * profile[None, :, 0] + offset
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
     return np.stack([r * c, r * s, np.broadcast_to(z, r.shape)], axis=-1)
 
-
-# --- assembly ----------------------------------------------------------------------------------
 
 
 def _hole_loops(k: int, top_row: int, bottom_row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -524,7 +369,7 @@ def _hole_loops(k: int, top_row: int, bottom_row: int) -> tuple[np.ndarray, np.n
 
 
 def _body_with_handle(
-    p: MugParams, body: _Body, profile: np.ndarray, pole_bottom: float, pole_top: float,
+    p: MugParams, body: WallProfile, profile: np.ndarray, pole_bottom: float, pole_top: float,
     top_row: int, bottom_row: int,
 ) -> Mesh:
     thetas = 2 * np.pi * np.arange(COLUMNS) / COLUMNS
@@ -548,7 +393,7 @@ def _body_with_handle(
     a_end = np.where(np.arange(1, len(s) - 1) < len(s) / 2,
                      float(body.r_out(p.handle_top)), float(body.r_out(p.handle_bottom))) * np.sin(k * dtheta)
     if p.shape is not None:  # a faceted hole's corners lie on the flat face, farther out
-        a_end = a_end * float(facet_scale(k * dtheta, p.shape.facets))
+        a_end = a_end * float(ms.facet_scale(k * dtheta, p.shape.facets))
     a = (1 - blend[:, :, 0]) * a_end[:, None] + blend[:, :, 0] * (0.5 * p.handle_width)  # (R, 1)
     coords = (1 - blend) * uv[None] + blend * ellipse[None]  # (R, L, 2): (alpha, beta)
     b = 0.5 * p.handle_thickness
@@ -570,7 +415,7 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     problem = _handle_problem(p)
     if problem is not None:
         raise ValueError(f"invalid mug parameters: {problem}")
-    body = _Body(p)
+    body = WallProfile(p)
     outer, pole_bottom, _first_wall, top_row, bottom_row = body.outer_profile()
     inner, pole_inner = body.inner_profile()
     solid_profile = np.concatenate([outer, body.rim(np.pi), inner])
@@ -582,7 +427,7 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     env_profile = np.concatenate([outer, rim_half, cap])
     mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row)
     envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row)
-    centre, _ = polygon_centroid(_hole_polygon(p, body))
+    centre, _ = ms.polygon_centroid(_hole_polygon(p, body))
     keypoints = {
         "bottom_center": np.array([0.0, 0.0, 0.0]),
         "top_center": np.array([0.0, 0.0, p.height]),

@@ -1,10 +1,6 @@
-"""Shape helpers of the "wide" mug world: non-linear body profiles, faceted cross-sections,
-scan-like surface displacement, handle curves made of straight pieces and arcs, and the
-sampler of the wide world's body families.
-
-Lengths are metres, angles radians; the object frame is :mod:`kpamctl.synth.mug`'s (z up, base on
-z = 0, handle towards +x). Every function here is a pure function of its arguments.
-"""
+"""The mug body's wall profile and the "wide" mug world's shapes: non-linear profiles, facets,
+scan-like surface displacement, handle curves of straight pieces and arcs, and the samplers of
+the wide world's families. Metres and radians in :mod:`kpamctl.synth.mug`'s object frame."""
 
 from __future__ import annotations
 
@@ -22,38 +18,37 @@ WIDE_HANDLES = ("C", "D", "ear", "square", "angular", "ring")
 WIDE_HANDLE_P = (0.16, 0.16, 0.14, 0.18, 0.18, 0.18)
 #: Probabilities of the orthogonal modifiers (thick walls: not for classic, always for stein).
 P_THICK, P_FACETS, P_SCAN = 0.3, 0.15, 0.25
-#: Extent over which surface displacement fades in and out, metres.
-FADE = 0.004
-#: Width of a flattened patch's edge, metres.
-PATCH_EDGE = 0.0015
-#: Bow of a handle's straight pieces, fraction of their length.
-BOW = 0.01
+#: Quad rows across each handle attachment hole.
+HOLE_ROWS = 4
+#: Longest row spacing along the body walls, metres (the wide world's curved walls: WIDE_WALL_STEP).
+WALL_STEP, WIDE_WALL_STEP = 0.004, 0.0025
+#: Fade-in extent of surface displacement and edge width of a flattened patch (metres); bow of a
+#: handle's straight pieces (fraction of their length).
+FADE, PATCH_EDGE, BOW = 0.004, 0.0015, 0.01
 
 
 @dataclass(frozen=True)
 class MugShape:
-    """What a wide-world mug adds to the classic parameters (metres, radians)."""
+    """What a wide-world mug adds to the classic parameters (metres, radians); the defaults are
+    the classic design's."""
 
     family: str  # one of FAMILIES
-    bulge: float  # radial bulge (+, barrel / bellied) or waist (−) at bulge_z, metres
-    bulge_z: float  # height of the bulge's extremum, fraction of the height
-    flare: float  # extra radius at the base that fades out over flare_height, metres
-    flare_height: float  # metres (0 without flare)
-    thick_wall: bool  # wall drawn from the thick range
-    facets: int  # flat facets around the body (0: round), a facet centred on the handle
-    noise_amplitude: float  # bound of the smooth radial surface noise, metres
-    noise_seed: int  # seed of the noise field's terms
-    patches: tuple[tuple[float, float, float], ...]  # flattened patches (theta rad, z m, radius m)
-    handle_corner: float  # square / angular / ring: corner fillet radius, metres (0 otherwise)
-    handle_slant: float  # angular: outer segment's slant, fraction of the reach (0 otherwise)
-    handle_segments: int  # angular: 3 (trapezoid) or 4 (pointed); 0 otherwise
-    handle_neck: float  # ring: neck length, metres (0 otherwise)
-    handle_ring: float  # ring: loop radius, metres (0 otherwise)
-    small_handle: bool  # reach, thickness and width drawn from the small ranges
-    handle_near_rim: bool  # upper attachment drawn next to the rim
-
-
-# --- profile -----------------------------------------------------------------------------------
+    bulge: float = 0.0  # radial bulge (+, barrel / bellied) or waist (−) at bulge_z, metres
+    bulge_z: float = 0.5  # height of the bulge's extremum, fraction of the height
+    flare: float = 0.0  # extra radius at the base that fades out over flare_height, metres
+    flare_height: float = 0.0  # metres (0 without flare)
+    thick_wall: bool = False  # wall drawn from the thick range
+    facets: int = 0  # flat facets around the body (0: round), a facet centred on the handle
+    noise_amplitude: float = 0.0  # bound of the smooth radial surface noise, metres
+    noise_seed: int = 0  # seed of the noise field's terms
+    patches: tuple[tuple[float, float, float], ...] = ()  # flattened patches (theta rad, z m, radius m)
+    handle_corner: float = 0.0  # square / angular / ring: corner fillet radius, metres (0 otherwise)
+    handle_slant: float = 0.0  # angular: outer segment's slant, fraction of the reach (0 otherwise)
+    handle_segments: int = 0  # angular: 3 (trapezoid) or 4 (pointed); 0 otherwise
+    handle_neck: float = 0.0  # ring: neck length, metres (0 otherwise)
+    handle_ring: float = 0.0  # ring: loop radius, metres (0 otherwise)
+    small_handle: bool = False  # reach, thickness and width drawn from the small ranges
+    handle_near_rim: bool = False  # upper attachment drawn next to the rim
 
 
 def _bump_u(t: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
@@ -86,65 +81,151 @@ def profile_slope(shape: MugShape, z: np.ndarray | float, height: float, fillet:
     return out
 
 
+class WallProfile:
+    """The body profile of a mug: the outer radius is linear in z (r = r_b + (R − r_b)·z/H) plus,
+    in the wide world, a bulge and a base flare (:func:`profile_offset`); the inner wall is
+    ``wall`` inside it (radially)."""
+
+    def __init__(self, p):  # p: a kpamctl.synth.mug.MugParams
+        self.p = p
+        self.r_base = p.radius * (1.0 - p.taper)
+        self.slope = (p.radius - self.r_base) / p.height  # dr/dz of the outer wall
+        self.rim_r = 0.5 * (p.wall + p.lip)  # radius of the rounded rim
+        self.z_rim = p.height - self.rim_r
+        self.f_in = max(0.0015, 0.6 * p.fillet)
+        self.curved = p.shape is not None and (p.shape.bulge != 0 or p.shape.flare != 0)
+        self.step = WIDE_WALL_STEP if self.curved else WALL_STEP
+
+    def r_out(self, z: np.ndarray | float) -> np.ndarray:
+        """Outer wall radius (metres) at heights ``z`` (metres), without lip and facets."""
+        r = self.r_base + self.slope * np.asarray(z, dtype=np.float64)
+        return r + profile_offset(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else r
+
+    def dr(self, z: np.ndarray) -> np.ndarray:
+        """dr_out/dz (dimensionless) at heights ``z`` (metres)."""
+        s = np.full_like(np.asarray(z, dtype=np.float64), self.slope)
+        return s + profile_slope(self.p.shape, z, self.p.height, self.p.fillet) if self.curved else s
+
+    def normal(self, z: float) -> np.ndarray:
+        """Outward unit normal (x, z) of the outer wall at height ``z`` (metres)."""
+        s = float(self.dr(np.array([z]))[0]) if self.curved else self.slope
+        return np.array([1.0, -s]) / np.hypot(1.0, s)
+
+    def wall_gap(self, points: np.ndarray) -> np.ndarray:
+        """Distance (metres) of x–z ``points`` (K×2) from the outer wall, for points beside it."""
+        if not self.curved:
+            return (points - np.array([float(self.r_out(0.0)), 0.0])) @ self.normal(0.0)
+        z = np.clip(points[:, 1], 0.0, self.p.height)  # the local wall's normal distance
+        return (points[:, 0] - self.r_out(z)) / np.hypot(1.0, self.dr(z))
+
+    def skin_range(self) -> tuple[float, float]:
+        """Heights (metres) between which the wide world's surface displacement acts: above the
+        fillet, flare and inner floor, below the rim and its lip."""
+        p = self.p
+        lo = max(p.fillet + p.shape.flare_height, p.bottom + self.f_in)
+        return lo, self.z_rim - (p.lip_height if p.lip > 0 else 0.0)
+
+    def wall_rows(self) -> tuple[np.ndarray, int, int]:
+        """Heights of the outer wall rows (metres) above the fillet up to the rim, and the row
+        index (in this array) of the lower edge of the upper and lower handle holes."""
+        p, t = self.p, self.p.handle_thickness
+        fixed = [p.fillet, self.z_rim]
+        if p.lip > 0:
+            fixed.append(self.z_rim - p.lip_height)
+        holes = [c - t / 2 + t * np.arange(HOLE_ROWS + 1) / HOLE_ROWS for c in (p.handle_top, p.handle_bottom)]
+        anchors = np.unique(np.concatenate([fixed, *holes]))
+        rows = [anchors[:1]]
+        for a, b in zip(anchors[:-1], anchors[1:]):
+            k = max(1, int(np.ceil((b - a) / self.step - 1e-9)))
+            rows.append(a + (b - a) * np.arange(1, k + 1) / k)
+        z = np.concatenate(rows)
+        # Rows from inside a hole were only its own rows, so the hole edges are exact matches.
+        top = int(np.argmin(np.abs(z - holes[0][0])))
+        bot = int(np.argmin(np.abs(z - holes[1][0])))
+        return z[1:], top - 1, bot - 1  # the first row (z = fillet) is the fillet's last point
+
+    def outer_profile(self) -> tuple[np.ndarray, float, int, int, int]:
+        """Outer profile points [(r, z)] from next to the bottom pole up to the rim start, the
+        bottom pole's height, the index of the first wall row, and the hole rows' indices."""
+        p = self.p
+        nb, nf = 5, 5
+        pts: list[tuple[float, float]] = []
+        r_fs = float(self.r_out(p.fillet)) - p.fillet  # where the base meets the fillet
+        if p.foot:
+            r_fi = r_fs - p.foot_width
+            pts += [(r_fi * k / nb, p.foot_recess) for k in range(1, nb + 1)]
+            pts.append((r_fi + p.foot_recess, 0.0))  # 45° chamfer down to the ring
+            pole_z = p.foot_recess
+        else:
+            pts += [(r_fs * k / nb, 0.0) for k in range(1, nb)]
+            pole_z = 0.0
+        pts.append((r_fs, 0.0))
+        for k in range(1, nf + 1):
+            a = -0.5 * np.pi * (1 - k / nf)
+            pts.append((r_fs + p.fillet * np.cos(a), p.fillet + p.fillet * np.sin(a)))
+        z_wall, top, bot = self.wall_rows()
+        first_wall = len(pts)
+        bead = p.lip * smoothstep((z_wall - (self.z_rim - p.lip_height)) / p.lip_height) if p.lip > 0 else 0.0
+        pts += list(zip(self.r_out(z_wall) + bead, z_wall))
+        return np.array(pts), pole_z, first_wall, first_wall + top, first_wall + bot
+
+    def rim(self, upto: float) -> np.ndarray:
+        """Points of the rounded rim from the outer side (angle 0) to angle ``upto`` (radians)."""
+        c = float(self.r_out(self.z_rim)) + self.p.lip - self.rim_r
+        n = 8
+        a = np.pi * np.arange(1, n + 1) / n
+        a = a[a <= upto + 1e-12]
+        return np.stack([c + self.rim_r * np.cos(a), self.z_rim + self.rim_r * np.sin(a)], axis=1)
+
+    def inner_profile(self) -> tuple[np.ndarray, float]:
+        """Inner profile below the rim down to next to the inner pole, and the pole's height."""
+        p = self.p
+        z_low = p.bottom + self.f_in
+        k = max(1, int(np.ceil((self.z_rim - z_low) / self.step)))
+        z = self.z_rim - (self.z_rim - z_low) * np.arange(1, k + 1) / k
+        pts = list(zip(self.r_out(z) - p.wall, z))
+        c = float(self.r_out(z_low)) - p.wall - self.f_in
+        nf, nb = 5, 5
+        for j in range(1, nf + 1):
+            a = -0.5 * np.pi * j / nf
+            pts.append((c + self.f_in * np.cos(a), z_low + self.f_in * np.sin(a)))
+        pts += [(c * (1 - j / nb), p.bottom) for j in range(1, nb)]
+        return np.array(pts), p.bottom
+
+
+
 def facet_scale(thetas: np.ndarray | float, facets: int) -> np.ndarray:
     """Radius factor 1 / cos(local angle) of a regular polygon of ``facets`` flat faces whose
     apothem is 1, a face centred on theta = 0 (1 everywhere when ``facets`` is 0)."""
     thetas = np.asarray(thetas, dtype=np.float64)
-    if facets == 0:
-        return np.ones_like(thetas)
-    half = np.pi / facets
-    local = np.mod(thetas + half, 2 * half) - half
-    return 1.0 / np.cos(local)
+    half = np.pi / max(facets, 1)
+    return 1.0 / np.cos(np.mod(thetas + half, 2 * half) - half) if facets else np.ones_like(thetas)
 
-
-# --- surface displacement ----------------------------------------------------------------------
 
 
 def _noise(shape: MugShape, thetas: np.ndarray, zn: np.ndarray) -> np.ndarray:
     """Smooth noise (N×M, metres, |value| ≤ noise_amplitude) on angles × normalised heights."""
     rng = np.random.default_rng([shape.noise_seed, 0x6E6F])
-    terms = 6
-    m = rng.integers(2, 10, terms)
-    f = rng.uniform(0.5, 3.0, terms)
-    a = rng.random(terms)
-    a = a / a.sum()
-    ph, ps = rng.uniform(0, 2 * np.pi, terms), rng.uniform(0, 2 * np.pi, terms)
-    out = np.zeros((len(thetas), len(zn)))
-    for k in range(terms):
-        out += a[k] * np.cos(m[k] * thetas + ph[k])[:, None] * np.cos(np.pi * f[k] * zn + ps[k])[None, :]
-    return shape.noise_amplitude * out
-
-
-def _radial(shape: MugShape, r_out, thetas: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Undisplaced outer radius (N×M, metres) at angles × heights: r_out(z) times the facets."""
-    return facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]
+    m, f, a = rng.integers(2, 10, 6), rng.uniform(0.5, 3.0, 6), rng.random(6)
+    ph, ps = rng.uniform(0, 2 * np.pi, 6), rng.uniform(0, 2 * np.pi, 6)
+    around = np.cos(m[None] * thetas[:, None] + ph) * (a / a.sum())
+    return shape.noise_amplitude * around @ np.cos(np.pi * f[None] * zn[:, None] + ps).T
 
 
 def _patch(shape: MugShape, r_out, dr, thetas: np.ndarray, z: np.ndarray,
            patch: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Radial offset (N×M, metres, ≤ 0) that flattens the outer surface at angles × heights onto a
-    plane inside it over the patch's disc, and the patch's weight (N×M, 1 on the flat part)."""
+    """Radial offset (N×M, metres) that moves the outer surface at angles × heights onto a plane
+    over the patch's disc, and the patch's weight (N×M, 1 on the flat part). The plane is normal
+    to the wall at the patch centre, its sagitta rho²/(2 r) inside it."""
     tc, zc, rho = patch
-    r_c = float(r_out(np.array([zc]))[0])
-    slope = float(dr(np.array([zc]))[0])
+    r_c, slope = float(r_out(np.array([zc]))[0]), float(dr(np.array([zc]))[0])
     normal = np.array([np.cos(tc), np.sin(tc), -slope]) / np.hypot(1.0, slope)
-    centre = np.array([r_c * np.cos(tc), r_c * np.sin(tc), zc])
-
-    def heights(th: np.ndarray, zz: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        rad = _radial(shape, r_out, th, zz)
-        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
-        pts = np.stack([rad * c, rad * s, np.broadcast_to(zz, rad.shape)], axis=-1)
-        dist = np.hypot(r_c * np.angle(np.exp(1j * (th - tc)))[:, None], zz[None, :] - zc)
-        return (pts - centre) @ normal, dist, rad
-
-    grid = np.linspace(-1.0, 1.0, 41)
-    h, d, _ = heights(tc + grid * rho / r_c, zc + grid * rho)
-    plane = float(h[d <= rho].min())
-    _, dist, rad = heights(thetas, z)
+    offset = r_c * np.cos(tc) * normal[0] + r_c * np.sin(tc) * normal[1] + zc * normal[2] - rho**2 / (2 * r_c)
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
-    target = (plane + centre @ normal - z[None, :] * normal[2]) / (c * normal[0] + s * normal[1])
+    target = (offset - z[None, :] * normal[2]) / (c * normal[0] + s * normal[1])
+    dist = np.hypot(r_c * np.angle(np.exp(1j * (thetas - tc)))[:, None], z[None, :] - zc)
     weight = np.where(dist < rho + PATCH_EDGE, 1.0 - smoothstep((dist - rho) / PATCH_EDGE), 0.0)
-    return np.where(weight > 0, weight * (target - rad), 0.0), weight
+    return np.where(weight > 0, weight * (target - facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]), 0.0), weight
 
 
 def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, r_out, dr, band: float,
@@ -166,8 +247,6 @@ def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, r_out, dr
     w_z = smoothstep((z - z_lo) / FADE) * smoothstep((z_hi - z) / FADE)
     return (noise * keep + flat) * w_theta[:, None] * w_z[None, :]
 
-
-# --- handle curves -----------------------------------------------------------------------------
 
 
 def rounded_polyline(points: np.ndarray, radii: np.ndarray, per_arc: int = 24) -> np.ndarray:
@@ -214,29 +293,20 @@ def _bowed(line: np.ndarray) -> np.ndarray:
 def square_points(e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray,
                   reach: float, slant: float, segments: int) -> np.ndarray:
     """Control polygon (x–z, metres) of a square (slant 0, 3 segments) or angular handle."""
-    p1 = e_top + reach * (1 + slant) * n_top
-    p3 = e_bot + reach * (1 - slant) * n_bot
-    if segments == 4:
+    if segments == 4:  # pointed: the outer vertex half-way between the attachments
         mid = 0.5 * (e_top + e_bot) + reach * 0.5 * (n_top + n_bot)
-        p1, p3 = e_top + 0.55 * reach * n_top, e_bot + 0.55 * reach * n_bot
-        return np.array([e_top, p1, mid, p3, e_bot])
-    return np.array([e_top, p1, p3, e_bot])
+        return np.array([e_top, e_top + 0.55 * reach * n_top, mid, e_bot + 0.55 * reach * n_bot, e_bot])
+    return np.array([e_top, e_top + reach * (1 + slant) * n_top, e_bot + reach * (1 - slant) * n_bot, e_bot])
 
 
 def _tangent_point(point: np.ndarray, centre: np.ndarray, rho: float, leaving: bool) -> np.ndarray:
     """Where a line from ``point`` touches the circle (centre, rho) so that the circle is run
     clockwise in x–z after it (``leaving`` False: before it)."""
     d = point - centre
-    dist = np.linalg.norm(d)
-    beta = np.arccos(rho / dist)
-    base = np.arctan2(d[1], d[0])
-    for sgn in (1.0, -1.0):
-        a = base + sgn * beta
-        t = centre + rho * np.array([np.cos(a), np.sin(a)])
-        cw = np.array([np.sin(a), -np.cos(a)])
-        if ((t - point) @ cw > 0) == (not leaving):
-            return t
-    raise ValueError("no tangent point")  # unreachable: one of the two always runs each way
+    ang = np.arctan2(d[1], d[0]) + np.array([1.0, -1.0]) * np.arccos(rho / np.linalg.norm(d))
+    t = centre + rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    runs_cw = ((t - point) * np.stack([np.sin(ang), -np.cos(ang)], axis=1)).sum(1) > 0
+    return t[int(np.flatnonzero(runs_cw != leaving)[0])]
 
 
 def ring_points(e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray,
@@ -255,8 +325,6 @@ def ring_points(e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray, n_bot: 
     arc = centre + rho * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     return np.concatenate([[e_top, a, t1], arc, [t2, b, e_bot]])
 
-
-# --- polygons ----------------------------------------------------------------------------------
 
 
 def polygon_centroid(poly: np.ndarray) -> tuple[np.ndarray, float]:
@@ -278,26 +346,11 @@ def distance_to_polygon(point: np.ndarray, poly: np.ndarray) -> float:
     return float(np.linalg.norm(a + t[:, None] * ab - point, axis=1).min())
 
 
-def distances_to_polyline(points: np.ndarray, line: np.ndarray, closed: bool) -> np.ndarray:
-    """Distance (metres) of each of ``points`` (K×2) to the polyline ``line`` (P×2)."""
-    a = line if closed else line[:-1]
-    b = np.roll(line, -1, axis=0) if closed else line[1:]
-    ab = b - a
-    ap = points[:, None, :] - a[None]
-    t = np.clip((ap * ab[None]).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18)[None], 0, 1)
-    return np.linalg.norm(ap - t[..., None] * ab[None], axis=-1).min(axis=1)
-
-
-# --- sampling ----------------------------------------------------------------------------------
-
-
-def _pick(rng: np.random.Generator, names: tuple[str, ...], p: tuple[float, ...]) -> str:
-    return names[int(rng.choice(len(names), p=np.asarray(p) / sum(p)))]
-
 
 def draw_family(rng: np.random.Generator, classic: bool = True) -> str:
     """A body family drawn with :data:`FAMILY_P` (without "classic" when ``classic`` is False)."""
-    return _pick(rng, FAMILIES[1:], FAMILY_P[1:]) if not classic else _pick(rng, FAMILIES, FAMILY_P)
+    names, p = (FAMILIES, FAMILY_P) if classic else (FAMILIES[1:], FAMILY_P[1:])
+    return names[int(rng.choice(len(names), p=np.asarray(p) / sum(p)))]
 
 
 def _family_profile(rng: np.random.Generator, family: str) -> dict:
@@ -342,8 +395,7 @@ def draw_surface(rng: np.random.Generator, z_lo: float, z_hi: float, r_min: floa
                  band: float) -> dict:
     """MugShape's facet and scan fields: facets, noise and flattened patches placed between
     heights z_lo and z_hi (metres) away from the handle band (radians)."""
-    facets = int(rng.integers(6, 15)) if rng.random() < P_FACETS else 0
-    out = dict(facets=facets, noise_amplitude=0.0, noise_seed=0, patches=())
+    out = dict(facets=int(rng.integers(6, 15)) if rng.random() < P_FACETS else 0)
     if rng.random() >= P_SCAN:
         return out
     limit = min(0.0008, wall / 4)
@@ -360,15 +412,14 @@ def draw_surface(rng: np.random.Generator, z_lo: float, z_hi: float, r_min: floa
         if all(np.hypot(r_min * np.angle(np.exp(1j * (theta - t))), zc - z) > r + rho + 2 * PATCH_EDGE
                for t, z, r in patches):
             patches.append((float(theta), float(zc), float(rho)))
-    out["patches"] = tuple(patches)
-    return out
+    return dict(out, patches=tuple(patches))
 
 
 def draw_handle(rng: np.random.Generator, bounds, thin_span: float) -> tuple[dict, dict]:
     """(MugParams handle fields, MugShape handle fields) of a wide-world handle. ``bounds(t)``
     gives the lowest and highest attachment centre (metres) for a tube thickness t (metres);
     ``thin_span`` is the least attachment distance beyond the thickness (metres)."""
-    name = _pick(rng, WIDE_HANDLES, WIDE_HANDLE_P)
+    name = WIDE_HANDLES[int(rng.choice(len(WIDE_HANDLES), p=WIDE_HANDLE_P))]
     small, near_rim = bool(rng.random() < 0.2), bool(rng.random() < 0.25)
     t = rng.uniform(0.0035, 0.006) if small else rng.uniform(0.005, 0.011)
     lo, hi = bounds(t)
@@ -379,7 +430,7 @@ def draw_handle(rng: np.random.Generator, bounds, thin_span: float) -> tuple[dic
         bot = lo + rng.uniform(0.0, 0.4) * (hi - lo)
     reach = rng.uniform(0.010, 0.018) if small else rng.uniform(0.018, 0.035)
     width = rng.uniform(0.006, 0.010) if small else rng.uniform(0.008, 0.018)
-    extra = dict(handle_corner=0.0, handle_slant=0.0, handle_segments=0, handle_neck=0.0, handle_ring=0.0)
+    extra: dict = {}
     if name == "square":
         extra["handle_corner"] = max(rng.uniform(0.25, 0.45) * min(reach, 0.5 * (top - bot)), 0.8 * t)
     elif name == "angular":
