@@ -21,6 +21,7 @@ from kpamctl.synth import (
 )
 from kpamctl.synth.instance import raycasting_scene_of
 from kpamctl.synth.mesh_utils import closed_manifold_problems, signed_volume
+from kpamctl.synth.mug_shapes import WallProfile
 
 SEEDS = range(100, 150)  # 50 instances of each category
 
@@ -69,18 +70,19 @@ def test_mug_keypoints_where_their_names_say():
         assert top[:2] == pytest.approx([0, 0]) and top[2] == pytest.approx(v[:, 2].max(), abs=1e-9)
         drop = cast(scene, top + [0, 0, 0.01], np.array([0.0, 0.0, -1.0]))
         assert drop - 0.01 == pytest.approx(top[2] - p["bottom"], abs=1e-4)
-        # handle_center: on the handle's mid-plane, inside its loop
+        # handle_center: on the handle's mid-plane, inside its loop, outside the (local) wall
+        wall = WallProfile(sample_mug_params(seed))
         h = kp["handle_center"]
-        assert h[1] == 0.0 and h[0] > p["radius"] * (1 - p["taper"])
+        assert h[1] == 0.0 and h[0] > wall.r_out(h[2])
         assert np.isinf(cast(scene, h, np.array([0.0, 1.0, 0.0])))  # nothing across the hole
         assert np.isinf(cast(scene, h, np.array([0.0, -1.0, 0.0])))
         for d in ([1, 0, 0], [0, 0, 1], [0, 0, -1], [-1, 0, 0]):  # handle or body all around
             t = cast(scene, h, np.array(d, dtype=float))
             assert t < p["handle_reach"] + p["handle_thickness"] + 0.03, (seed, d)
-        r_base = p["radius"] * (1 - p["taper"])
+        clear = 0.0025 if p.get("world") == "wide" else 0.003  # the wide world's handles may come closer
         for dz in (1.0, -1.0):  # above and below: the loop's arms, clear of the body wall
             hit = h + cast(scene, h, np.array([0.0, 0.0, dz])) * np.array([0, 0, dz])
-            assert hit[0] > r_base + (p["radius"] - r_base) * hit[2] / p["height"] + 0.003
+            assert hit[0] > wall.r_out(hit[2]) + clear
 
 
 def test_shoe_keypoints_where_their_names_say():
@@ -134,8 +136,8 @@ def test_instances_are_deterministic_and_distinct():
     a, b = build_mug(sample_mug_params(5), 5), build_mug(sample_mug_params(5), 5)
     assert np.array_equal(a.mesh.vertices, b.mesh.vertices) and a.params == b.params
     assert not np.array_equal(make_instance("mug", 6).params["radius"], a.params["radius"])
-    shapes = {make_instance("mug", s).params["handle_shape"] for s in SEEDS}
-    assert shapes == {"C", "D", "ear"}
+    shapes = {sample_mug_params(s, "classic").handle_shape for s in SEEDS}
+    assert shapes == {"C", "D", "ear"}  # the classic world's handles
 
 
 def test_splits_are_disjoint_and_guarded():
