@@ -122,7 +122,7 @@ def test_every_family_handle_and_modifier_appears(wide):
 
 
 def test_thick_wall_measured_on_the_mesh_matches_the_parameter(wide):
-    seed = next(s for s, i in wide.items() if i.params["thick_wall"] and not i.params["facets"])
+    seed = next(s for s, i in wide.items() if i.params["thick_wall"] and not i.params["facets"] and not i.params["patches"])
     inst, p = wide[seed], wide[seed].params
     assert p["wall"] >= 0.006
     scene = raycasting_scene_of(inst.mesh)
@@ -157,10 +157,13 @@ def test_flattened_patch_is_flat(wide):
     r, phi = np.hypot(v[:, 0], v[:, 1]), np.arctan2(v[:, 1], v[:, 0])
     outer = r > facet_scale(phi, p.shape.facets) * (WallProfile(p).r_out(v[:, 2]) - 0.5 * p.wall)
     disc = outer & (np.hypot(r * np.angle(np.exp(1j * (phi - theta))), v[:, 2] - zc) < 0.9 * rho)
-    pts = v[disc]
-    assert len(pts) >= 4
-    thinnest = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)[-1] / np.sqrt(len(pts))
-    assert thinnest < 1e-6  # the patch's vertices lie on one plane (to 1 µm rms)
+    assert disc.sum() >= 4
+    unpatched = build_mug(replace(p, shape=replace(p.shape, patches=())), seed).mesh.vertices  # same vertex order
+
+    def off_plane(pts):  # rms distance (m) from the best-fitting plane
+        return np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)[-1] / np.sqrt(len(pts))
+
+    assert off_plane(v[disc]) < 0.05 * off_plane(unpatched[disc])  # flat but for SAG's 2 % of the curvature
 
 
 def test_wide_instances_are_deterministic():

@@ -344,12 +344,13 @@ def _body_problem(p: MugParams) -> str | None:
     return None
 
 
-def _shaped_columns(p: MugParams, body: WallProfile, profile: np.ndarray, thetas: np.ndarray) -> np.ndarray:
-    """Grid columns (N×M×3, metres) of ``profile`` revolved to ``thetas`` with the wide world's
-    facets and surface displacement (the same field on every profile through a point)."""
+def _shaped_columns(p: MugParams, body: WallProfile, profile: np.ndarray, thetas: np.ndarray, n_outer: int) -> np.ndarray:
+    """Grid columns (N×M×3, metres) of ``profile`` (its first ``n_outer`` points: the outer side)
+    revolved to ``thetas`` with the wide world's facets and surface displacement."""
     sh, z = p.shape, profile[:, 1]
-    offset = ms.surface_offset(sh, thetas, z, body.r_out, body.dr, _band(p, body), *body.skin_range())
-    r = ms.facet_scale(thetas, sh.facets)[:, None] * profile[None, :, 0] + offset
+    offset = ms.surface_offset(sh, thetas, z, np.arange(len(z)) < n_outer, body.r_out, body.dr, _band(p, body), *body.skin_range())
+    scale = np.where(z > p.height, 1.0, ms.facet_scale(thetas, sh.facets)[:, None])  # the envelope's cap stays round
+    r = scale * profile[None, :, 0] + offset
     c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
     return np.stack([r * c, r * s, np.broadcast_to(z, r.shape)], axis=-1)
 
@@ -370,7 +371,7 @@ def _hole_loops(k: int, top_row: int, bottom_row: int) -> tuple[np.ndarray, np.n
 
 def _body_with_handle(
     p: MugParams, body: WallProfile, profile: np.ndarray, pole_bottom: float, pole_top: float,
-    top_row: int, bottom_row: int,
+    top_row: int, bottom_row: int, n_outer: int,
 ) -> Mesh:
     thetas = 2 * np.pi * np.arange(COLUMNS) / COLUMNS
     dtheta = thetas[1]
@@ -379,7 +380,7 @@ def _body_with_handle(
     cols = np.arange(-k, k) % COLUMNS
     for row in (top_row, bottom_row):
         skip[np.ix_(cols, np.arange(row, row + HOLE_ROWS))] = True
-    columns = revolve(profile, thetas) if p.shape is None else _shaped_columns(p, body, profile, thetas)
+    columns = revolve(profile, thetas) if p.shape is None else _shaped_columns(p, body, profile, thetas, n_outer)
     surf = grid_surface(columns, np.array([0, 0, pole_bottom]), np.array([0, 0, pole_top]), skip)
     upper, lower, uv = _hole_loops(k, top_row, bottom_row)
     loop_a = surf.index[upper[:, 0] % COLUMNS, upper[:, 1]]
@@ -425,8 +426,8 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     # (exactly coplanar neighbours trip some self-intersection tests)
     cap = np.array([(c_top * (1 - j / 5), p.height + CAP_DOME * (1 - (1 - j / 5) ** 2)) for j in range(1, 5)])
     env_profile = np.concatenate([outer, rim_half, cap])
-    mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row)
-    envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row)
+    mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row, len(outer))
+    envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row, len(outer))
     centre, _ = ms.polygon_centroid(_hole_polygon(p, body))
     keypoints = {
         "bottom_center": np.array([0.0, 0.0, 0.0]),

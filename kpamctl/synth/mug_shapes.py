@@ -23,8 +23,8 @@ HOLE_ROWS = 4
 #: Longest row spacing along the body walls, metres (the wide world's curved walls: WIDE_WALL_STEP).
 WALL_STEP, WIDE_WALL_STEP = 0.004, 0.0025
 #: Fade-in extent of surface displacement and edge width of a flattened patch (metres); bow of a
-#: handle's straight pieces (fraction of their length).
-FADE, PATCH_EDGE, BOW = 0.004, 0.0015, 0.01
+#: handle's straight pieces and curvature kept by facets and patches (fractions; see facet_scale).
+FADE, PATCH_EDGE, BOW, SAG = 0.004, 0.0015, 0.01, 0.02
 
 
 @dataclass(frozen=True)
@@ -195,11 +195,13 @@ class WallProfile:
 
 
 def facet_scale(thetas: np.ndarray | float, facets: int) -> np.ndarray:
-    """Radius factor 1 / cos(local angle) of a regular polygon of ``facets`` flat faces whose
-    apothem is 1, a face centred on theta = 0 (1 everywhere when ``facets`` is 0)."""
+    """Radius factor (1 − SAG·a²) / cos(a), a the local angle, of a polygon of ``facets`` faces
+    (apothem 1, a face centred on theta = 0; 1 when ``facets`` is 0). SAG curves the faces a little:
+    exactly coplanar triangles trip self-intersection tests."""
     thetas = np.asarray(thetas, dtype=np.float64)
     half = np.pi / max(facets, 1)
-    return 1.0 / np.cos(np.mod(thetas + half, 2 * half) - half) if facets else np.ones_like(thetas)
+    local = np.mod(thetas + half, 2 * half) - half
+    return (1.0 - SAG * local**2) / np.cos(local) if facets else np.ones_like(thetas)
 
 
 
@@ -225,14 +227,14 @@ def _patch(shape: MugShape, r_out, dr, thetas: np.ndarray, z: np.ndarray,
     target = (offset - z[None, :] * normal[2]) / (c * normal[0] + s * normal[1])
     dist = np.hypot(r_c * np.angle(np.exp(1j * (thetas - tc)))[:, None], z[None, :] - zc)
     weight = np.where(dist < rho + PATCH_EDGE, 1.0 - smoothstep((dist - rho) / PATCH_EDGE), 0.0)
-    return np.where(weight > 0, weight * (target - facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]), 0.0), weight
+    return np.where(weight > 0, (1 - SAG) * weight * (target - facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]), 0.0), weight
 
 
-def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, r_out, dr, band: float,
-                   z_lo: float, z_hi: float) -> np.ndarray:
+def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, outer: np.ndarray, r_out, dr,
+                   band: float, z_lo: float, z_hi: float) -> np.ndarray:
     """Radial displacement (N×M, metres) at angles ``thetas`` × heights ``z`` of a body whose
     undisplaced outer radius and slope at heights z are ``r_out(z)`` and ``dr(z)``: noise and
-    flattened patches (flat: no noise on them), zero within ``band`` radians of the handle side
+    flattened patches (on the ``outer`` (M,) points only, without noise), zero within ``band`` radians of the handle side
     (theta = 0) and outside heights (z_lo, z_hi). A function of (theta, z) only, so the same on
     every surface through those points."""
     noise = np.zeros((len(thetas), len(z)))
@@ -241,9 +243,8 @@ def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, r_out, dr
     flat, keep = np.zeros_like(noise), np.ones_like(noise)
     for patch in shape.patches:
         off, weight = _patch(shape, r_out, dr, thetas, z, patch)
-        flat, keep = flat + off, keep * (1.0 - weight)
-    ang = np.abs(np.angle(np.exp(1j * thetas)))
-    w_theta = smoothstep((ang - band) / 0.3)
+        flat, keep = flat + off * outer, keep * np.where(outer, 1.0 - weight, 1.0)
+    w_theta = smoothstep((np.abs(np.angle(np.exp(1j * thetas))) - band) / 0.3)
     w_z = smoothstep((z - z_lo) / FADE) * smoothstep((z_hi - z) / FADE)
     return (noise * keep + flat) * w_theta[:, None] * w_z[None, :]
 
