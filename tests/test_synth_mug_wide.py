@@ -163,7 +163,7 @@ def test_flattened_patch_is_flat(wide):
     def off_plane(pts):  # rms distance (m) from the best-fitting plane
         return np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)[-1] / np.sqrt(len(pts))
 
-    assert off_plane(v[disc]) < 0.05 * off_plane(unpatched[disc])  # flat but for SAG's 2 % of the curvature
+    assert off_plane(v[disc]) < 0.5 * off_plane(unpatched[disc])  # FLATTEN (75 %) of curvature and noise removed
 
 
 def test_wide_instances_are_deterministic():

@@ -22,9 +22,9 @@ P_THICK, P_FACETS, P_SCAN = 0.3, 0.15, 0.25
 HOLE_ROWS = 4
 #: Longest row spacing along the body walls, metres (the wide world's curved walls: WIDE_WALL_STEP).
 WALL_STEP, WIDE_WALL_STEP = 0.004, 0.0025
-#: Fade-in extent of surface displacement and edge width of a flattened patch (metres); bow of a
-#: handle's straight pieces and curvature kept by facets and patches (fractions; see facet_scale).
-FADE, PATCH_EDGE, BOW, SAG = 0.004, 0.0015, 0.01, 0.02
+#: Fade-in of surface displacement, edge of a flattened patch (metres); bow of a handle's straight
+#: pieces, curvature kept by facets, share of the curvature a patch removes (fractions; facet_scale).
+FADE, PATCH_EDGE, BOW, SAG, FLATTEN = 0.004, 0.0015, 0.01, 0.02, 0.75
 
 
 @dataclass(frozen=True)
@@ -217,8 +217,8 @@ def _noise(shape: MugShape, thetas: np.ndarray, zn: np.ndarray) -> np.ndarray:
 def _patch(shape: MugShape, r_out, dr, thetas: np.ndarray, z: np.ndarray,
            patch: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
     """Radial offset (N×M, metres) that moves the outer surface at angles × heights onto a plane
-    over the patch's disc, and the patch's weight (N×M, 1 on the flat part). The plane is normal
-    to the wall at the patch centre, its sagitta rho²/(2 r) inside it."""
+    over the patch's disc (FLATTEN of the way), and the patch's weight (N×M, 1 on the disc). The
+    plane is normal to the wall at the patch centre, its sagitta rho²/(2 r) inside it."""
     tc, zc, rho = patch
     r_c, slope = float(r_out(np.array([zc]))[0]), float(dr(np.array([zc]))[0])
     normal = np.array([np.cos(tc), np.sin(tc), -slope]) / np.hypot(1.0, slope)
@@ -227,14 +227,14 @@ def _patch(shape: MugShape, r_out, dr, thetas: np.ndarray, z: np.ndarray,
     target = (offset - z[None, :] * normal[2]) / (c * normal[0] + s * normal[1])
     dist = np.hypot(r_c * np.angle(np.exp(1j * (thetas - tc)))[:, None], z[None, :] - zc)
     weight = np.where(dist < rho + PATCH_EDGE, 1.0 - smoothstep((dist - rho) / PATCH_EDGE), 0.0)
-    return np.where(weight > 0, (1 - SAG) * weight * (target - facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]), 0.0), weight
+    return np.where(weight > 0, FLATTEN * weight * (target - facet_scale(thetas, shape.facets)[:, None] * r_out(z)[None, :]), 0.0), weight
 
 
 def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, outer: np.ndarray, r_out, dr,
                    band: float, z_lo: float, z_hi: float) -> np.ndarray:
     """Radial displacement (N×M, metres) at angles ``thetas`` × heights ``z`` of a body whose
     undisplaced outer radius and slope at heights z are ``r_out(z)`` and ``dr(z)``: noise and
-    flattened patches (on the ``outer`` (M,) points only, without noise), zero within ``band`` radians of the handle side
+    flattened patches (on the ``outer`` (M,) points only, FLATTEN of the noise removed), zero within ``band`` radians of the handle side
     (theta = 0) and outside heights (z_lo, z_hi). A function of (theta, z) only, so the same on
     every surface through those points."""
     noise = np.zeros((len(thetas), len(z)))
@@ -243,7 +243,7 @@ def surface_offset(shape: MugShape, thetas: np.ndarray, z: np.ndarray, outer: np
     flat, keep = np.zeros_like(noise), np.ones_like(noise)
     for patch in shape.patches:
         off, weight = _patch(shape, r_out, dr, thetas, z, patch)
-        flat, keep = flat + off * outer, keep * np.where(outer, 1.0 - weight, 1.0)
+        flat, keep = flat + off * outer, keep * np.where(outer, 1.0 - FLATTEN * weight, 1.0)
     w_theta = smoothstep((np.abs(np.angle(np.exp(1j * thetas))) - band) / 0.3)
     w_z = smoothstep((z - z_lo) / FADE) * smoothstep((z_hi - z) / FADE)
     return (noise * keep + flat) * w_theta[:, None] * w_z[None, :]
