@@ -44,7 +44,8 @@ _SALT = 0x6D7567  # "mug": mugs and shoes with the same seed are unrelated
 
 @dataclass(frozen=True)
 class MugParams:
-    """Parameters of one mug (metres, radians; fractions are of the height)."""
+    """Parameters of one mug (metres, radians; fractions are of the height). The ranges noted are
+    the classic world's; the wide world's are in docs/synthetic-world.md."""
 
     radius: float  # outer radius at the rim (without lip), 0.030–0.055
     taper: float  # base radius = radius · (1 − taper); −0.08–0.20 (positive: wider at the top)
@@ -166,8 +167,8 @@ def _sample_wide(seed: int, classic: MugParams) -> MugParams:
             if _body_problem(p) is not None or _handle_problem(p) is not None:
                 continue
         b = WallProfile(p)
-        surface = ms.draw_surface(rng, *b.skin_range(), float(b.r_out(np.linspace(0, p.height, 64)).min()),
-                               p.wall, _band(p, b))
+        r_min = float(b.r_out(np.linspace(0, p.height, 64)).min())
+        surface = ms.draw_surface(rng, *b.skin_range(), r_min, p.wall, _band(p, b))
         p = replace(p, shape=replace(p.shape, **surface))
         if _handle_problem(p) is None:
             return p
@@ -191,7 +192,6 @@ def make_mug(seed: int, world: str = "wide") -> Instance:
     """The mug of ``seed`` in ``world``: parameters from :func:`sample_mug_params`, built by
     :func:`build_mug`."""
     return build_mug(sample_mug_params(seed, world), seed)
-
 
 
 def _centreline(p: MugParams, body: WallProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
