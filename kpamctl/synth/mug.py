@@ -1,4 +1,6 @@
-"""Procedural mugs: a body of revolution with a handle swept along a C, D or ear-shaped curve.
+"""Procedural mugs: a body of revolution with a handle swept along a curve. World "classic": a
+linearly tapered body, C, D or ear handles; world "wide" adds body families, handle shapes, thick
+walls, facets and scan-like surfaces (:mod:`kpamctl.synth.mug_shapes`).
 
 Object frame: metres, z up, the base on z = 0, body axis on z, handle towards +x (in the x–z
 plane). The body profile is revolved over :data:`COLUMNS` angles; the handle tube starts and ends
@@ -17,30 +19,24 @@ Keypoints (object frame):
 from __future__ import annotations
 
 import colorsys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from kpamctl.synth.instance import Instance
-from kpamctl.synth.mesh_utils import (
-    Mesh,
-    grid_surface,
-    orient_like,
-    resample_polyline,
-    revolve,
-    smoothstep,
-    tube_faces,
-)
+from kpamctl.synth.mesh_utils import Mesh, grid_surface, orient_like, resample_polyline, revolve, smoothstep, tube_faces
+from kpamctl.synth import mug_shapes as ms
+from kpamctl.synth.mug_shapes import HOLE_ROWS, MugShape, WallProfile
 
 #: Angular resolution of the body (columns around the axis).
 COLUMNS = 96
-#: Quad rows across each handle attachment hole.
-HOLE_ROWS = 4
-#: Longest row spacing along the body walls, metres.
-WALL_STEP = 0.004
 #: Arc-length spacing of the handle tube's rings, metres.
 TUBE_STEP = 0.0025
 HANDLE_SHAPES = ("C", "D", "ear")
+_WORLDS = ("classic", "wide")
+#: Farthest a wide-world vertex may be from the z axis in x–y (the perception grid), metres.
+MAX_EXTENT = 0.084
 #: Rise of the envelope's cap at the axis above the rim top, metres.
 CAP_DOME = 2e-4
 _SALT = 0x6D7567  # "mug": mugs and shoes with the same seed are unrelated
@@ -48,7 +44,8 @@ _SALT = 0x6D7567  # "mug": mugs and shoes with the same seed are unrelated
 
 @dataclass(frozen=True)
 class MugParams:
-    """Parameters of one mug (metres, radians; fractions are of the height)."""
+    """Parameters of one mug (metres, radians; fractions are of the height). The ranges noted are
+    the classic world's; the wide world's are in docs/synthetic-world.md."""
 
     radius: float  # outer radius at the rim (without lip), 0.030–0.055
     taper: float  # base radius = radius · (1 − taper); −0.08–0.20 (positive: wider at the top)
@@ -71,10 +68,35 @@ class MugParams:
     handle_skew: float  # ear shape: extra reach at the top, 0.25–0.5 (0 otherwise)
     handle_lift: float  # ear shape: rise above the upper attachment, 0.1–0.3 of the span
     color: tuple[float, float, float]
+    shape: MugShape | None = None  # the wide world's additions (None: classic)
 
 
-def sample_mug_params(seed: int) -> MugParams:
-    """Draw mug parameters from ``seed`` (deterministic), retrying the handle until it is valid."""
+class _Limits(NamedTuple):
+    """Handle validity thresholds (metres, area m²): attachment centre to the fillet / rim zone
+    beyond half the thickness, least attachment distance beyond the thickness, tube top below the
+    rim top, tube to wall, hole area, hole centroid to the hole's edge."""
+    margin: float
+    span: float
+    rim_clear: float
+    clearance: float
+    hole_area: float
+    hole_inset: float
+
+
+_CLASSIC = _Limits(0.004, 0.02, 0.003, 0.003, 2e-4, 0.004)
+_WIDE = _Limits(0.0015, 0.008, 0.002, 0.0025, 5e-5, 0.0022)
+
+
+def sample_mug_params(seed: int, world: str = "wide") -> MugParams:
+    """Draw the mug parameters of ``seed`` in ``world`` ("classic" or "wide"), deterministically."""
+    if world not in _WORLDS:
+        raise ValueError(f"unknown mug world {world!r}; known: {', '.join(_WORLDS)}")
+    classic = _sample_classic(seed)
+    return classic if world == "classic" else _sample_wide(seed, classic)
+
+
+def _sample_classic(seed: int) -> MugParams:
+    """The classic world's parameters of ``seed``, retrying the handle until it is valid."""
     rng = np.random.default_rng([int(seed), _SALT])
     radius = rng.uniform(0.030, 0.055)
     taper = rng.uniform(-0.08, 0.20)
@@ -119,6 +141,40 @@ def sample_mug_params(seed: int) -> MugParams:
     raise RuntimeError(f"mug seed {seed}: no valid handle in 200 draws")  # never seen in practice
 
 
+def _wide_bounds(body: dict, flare_height: float):
+    """``bounds(t)``: the lowest and highest wide-world attachment centre (metres) of a tube of
+    thickness t (metres) on ``body`` (MugParams' body fields): above the fillet and flare, below
+    the rim and its lip."""
+    z_rim = body["height"] - 0.5 * (body["wall"] + body["lip"])
+    top = z_rim - (body["lip_height"] if body["lip"] > 0 else 0.0)
+    return lambda t: (body["fillet"] + flare_height + t / 2 + _WIDE.margin, top - t / 2 - _WIDE.margin)
+
+
+def _sample_wide(seed: int, classic: MugParams) -> MugParams:
+    """The wide world's parameters of ``seed``: a family and modifiers from their own stream;
+    the classic family keeps ``classic``'s parameters."""
+    rng = np.random.default_rng([int(seed), _SALT, 2])
+    family = ms.draw_family(rng)
+    if family == "classic" and _handle_problem(replace(classic, shape=MugShape(family="classic"))):
+        family = ms.draw_family(rng, classic=False)  # the classic design does not fit the perception grid
+    for _ in range(400):
+        if family == "classic":
+            p = replace(classic, shape=MugShape(family="classic"))
+        else:
+            body, shape = ms.draw_body(rng, family)
+            handle, extra = ms.draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
+            p = MugParams(**body, **handle, color=classic.color, shape=MugShape(**shape, **extra))
+            if _body_problem(p) is not None or _handle_problem(p) is not None:
+                continue
+        b = WallProfile(p)
+        r_min = float(b.r_out(np.linspace(0, p.height, 64)).min())
+        surface = ms.draw_surface(rng, *b.skin_range(), r_min, p.wall, _band(p, b))
+        p = replace(p, shape=replace(p.shape, **surface))
+        if _handle_problem(p) is None:
+            return p
+    raise RuntimeError(f"mug seed {seed}: no valid wide mug in 400 draws")  # never seen in practice
+
+
 def template_mug() -> Instance:
     """The mug template: mid-range parameters, a C handle, no foot or lip."""
     height, fillet, thickness, wall, lip_height = 0.10, 0.005, 0.0075, 0.0045, 0.006
@@ -132,127 +188,62 @@ def template_mug() -> Instance:
     return build_mug(p)
 
 
-def make_mug(seed: int) -> Instance:
-    """The mug of ``seed``: parameters from :func:`sample_mug_params`, built by :func:`build_mug`."""
-    return build_mug(sample_mug_params(seed), seed)
+def make_mug(seed: int, world: str = "wide") -> Instance:
+    """The mug of ``seed`` in ``world``: parameters from :func:`sample_mug_params`, built by
+    :func:`build_mug`."""
+    return build_mug(sample_mug_params(seed, world), seed)
 
 
-# --- body --------------------------------------------------------------------------------------
-
-
-class _Body:
-    """The body profile of a mug (the outer radius is linear in z: r = r_b + (R − r_b)·z/H)."""
-
-    def __init__(self, p: MugParams):
-        self.p = p
-        self.r_base = p.radius * (1.0 - p.taper)
-        self.slope = (p.radius - self.r_base) / p.height  # dr/dz of the outer wall
-        self.rim_r = 0.5 * (p.wall + p.lip)  # radius of the rounded rim
-        self.z_rim = p.height - self.rim_r
-        self.f_in = max(0.0015, 0.6 * p.fillet)
-
-    def r_out(self, z: np.ndarray | float) -> np.ndarray:
-        return self.r_base + self.slope * np.asarray(z, dtype=np.float64)
-
-    def wall_rows(self) -> tuple[np.ndarray, int, int]:
-        """Heights of the outer wall rows (metres) above the fillet up to the rim, and the row
-        index (in this array) of the lower edge of the upper and lower handle holes."""
-        p, t = self.p, self.p.handle_thickness
-        fixed = [p.fillet, self.z_rim]
-        if p.lip > 0:
-            fixed.append(self.z_rim - p.lip_height)
-        holes = [c - t / 2 + t * np.arange(HOLE_ROWS + 1) / HOLE_ROWS for c in (p.handle_top, p.handle_bottom)]
-        anchors = np.unique(np.concatenate([fixed, *holes]))
-        rows = [anchors[:1]]
-        for a, b in zip(anchors[:-1], anchors[1:]):
-            k = max(1, int(np.ceil((b - a) / WALL_STEP - 1e-9)))
-            rows.append(a + (b - a) * np.arange(1, k + 1) / k)
-        z = np.concatenate(rows)
-        # Rows from inside a hole were only its own rows, so the hole edges are exact matches.
-        top = int(np.argmin(np.abs(z - holes[0][0])))
-        bot = int(np.argmin(np.abs(z - holes[1][0])))
-        return z[1:], top - 1, bot - 1  # the first row (z = fillet) is the fillet's last point
-
-    def outer_profile(self) -> tuple[np.ndarray, float, int, int, int]:
-        """Outer profile points [(r, z)] from next to the bottom pole up to the rim start, the
-        bottom pole's height, the index of the first wall row, and the hole rows' indices."""
-        p = self.p
-        nb, nf = 5, 5
-        pts: list[tuple[float, float]] = []
-        r_fs = float(self.r_out(p.fillet)) - p.fillet  # where the base meets the fillet
-        if p.foot:
-            r_fi = r_fs - p.foot_width
-            pts += [(r_fi * k / nb, p.foot_recess) for k in range(1, nb + 1)]
-            pts.append((r_fi + p.foot_recess, 0.0))  # 45° chamfer down to the ring
-            pole_z = p.foot_recess
-        else:
-            pts += [(r_fs * k / nb, 0.0) for k in range(1, nb)]
-            pole_z = 0.0
-        pts.append((r_fs, 0.0))
-        for k in range(1, nf + 1):
-            a = -0.5 * np.pi * (1 - k / nf)
-            pts.append((r_fs + p.fillet * np.cos(a), p.fillet + p.fillet * np.sin(a)))
-        z_wall, top, bot = self.wall_rows()
-        first_wall = len(pts)
-        bead = p.lip * smoothstep((z_wall - (self.z_rim - p.lip_height)) / p.lip_height) if p.lip > 0 else 0.0
-        pts += list(zip(self.r_out(z_wall) + bead, z_wall))
-        return np.array(pts), pole_z, first_wall, first_wall + top, first_wall + bot
-
-    def rim(self, upto: float) -> np.ndarray:
-        """Points of the rounded rim from the outer side (angle 0) to angle ``upto`` (radians)."""
-        c = float(self.r_out(self.z_rim)) + self.p.lip - self.rim_r
-        n = 8
-        a = np.pi * np.arange(1, n + 1) / n
-        a = a[a <= upto + 1e-12]
-        return np.stack([c + self.rim_r * np.cos(a), self.z_rim + self.rim_r * np.sin(a)], axis=1)
-
-    def inner_profile(self) -> tuple[np.ndarray, float]:
-        """Inner profile below the rim down to next to the inner pole, and the pole's height."""
-        p = self.p
-        z_low = p.bottom + self.f_in
-        k = max(1, int(np.ceil((self.z_rim - z_low) / WALL_STEP)))
-        z = self.z_rim - (self.z_rim - z_low) * np.arange(1, k + 1) / k
-        pts = list(zip(self.r_out(z) - p.wall, z))
-        c = float(self.r_out(z_low)) - p.wall - self.f_in
-        nf, nb = 5, 5
-        for j in range(1, nf + 1):
-            a = -0.5 * np.pi * j / nf
-            pts.append((c + self.f_in * np.cos(a), z_low + self.f_in * np.sin(a)))
-        pts += [(c * (1 - j / nb), p.bottom) for j in range(1, nb)]
-        return np.array(pts), p.bottom
-
-
-# --- handle ------------------------------------------------------------------------------------
-
-
-def _centreline(p: MugParams, body: _Body) -> tuple[np.ndarray, np.ndarray]:
+def _centreline(p: MugParams, body: WallProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Handle centreline in the x–z plane (K×2, metres, evenly spaced by arc length) and the
-    wall's outward normal (2,)."""
+    wall's outward normals (2,) at the upper and the lower attachment."""
     e_top = np.array([float(body.r_out(p.handle_top)), p.handle_top])
     e_bot = np.array([float(body.r_out(p.handle_bottom)), p.handle_bottom])
-    n_wall = np.array([1.0, -body.slope]) / np.hypot(1.0, body.slope)
-    phi = np.linspace(0.0, np.pi, 1201)
-    s, c = np.sin(phi), np.cos(phi)
-    if p.handle_shape == "D":
-        e = p.handle_exponent
-        g = np.abs(s) ** e
-        tz = 0.5 * (1.0 - np.sign(c) * np.abs(c) ** e)
-    elif p.handle_shape == "ear":
-        g = s * (1.0 + p.handle_skew * c)
-        tz = 0.5 * (1.0 - c) - p.handle_lift * s * s * np.maximum(c, 0.0)
+    n_top, n_bot = body.normal(p.handle_top), body.normal(p.handle_bottom)
+    if p.handle_shape in ("square", "angular", "ring"):
+        dense = _piecewise_line(p, e_top, e_bot, n_top, n_bot)
     else:
-        g = s
-        tz = 0.5 * (1.0 - c)
-    dense = e_top + tz[:, None] * (e_bot - e_top) + p.handle_reach * g[:, None] * n_wall
+        phi = np.linspace(0.0, np.pi, 1201)
+        s, c = np.sin(phi), np.cos(phi)
+        if p.handle_shape == "D":
+            e = p.handle_exponent
+            g = np.abs(s) ** e
+            tz = 0.5 * (1.0 - np.sign(c) * np.abs(c) ** e)
+        elif p.handle_shape == "ear":
+            g = s * (1.0 + p.handle_skew * c)
+            tz = 0.5 * (1.0 - c) - p.handle_lift * s * s * np.maximum(c, 0.0)
+        else:
+            g = s
+            tz = 0.5 * (1.0 - c)
+        n_wall = n_top
+        if not np.array_equal(n_top, n_bot):  # a curved wall: the direction turns with the wall
+            n_wall = (1 - tz)[:, None] * n_top + tz[:, None] * n_bot
+            n_wall = n_wall / np.linalg.norm(n_wall, axis=1, keepdims=True)
+        dense = e_top + tz[:, None] * (e_bot - e_top) + p.handle_reach * g[:, None] * n_wall
     length = float(np.linalg.norm(np.diff(dense, axis=0), axis=1).sum())
     count = max(24, int(np.ceil(length / TUBE_STEP)) + 1)
-    return resample_polyline(dense, count), n_wall
+    return resample_polyline(dense, count), n_top, n_bot
 
 
-def _frames(line: np.ndarray, n_wall: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _piecewise_line(p: MugParams, e_top: np.ndarray, e_bot: np.ndarray, n_top: np.ndarray,
+                    n_bot: np.ndarray) -> np.ndarray:
+    """Dense centreline (x–z, metres) of a square, angular or ring handle: straight pieces and
+    arcs, the corners rounded by ``handle_corner``."""
+    sh = p.shape
+    if p.handle_shape == "ring":
+        pts = ms.ring_points(e_top, e_bot, n_top, n_bot, sh.handle_neck, sh.handle_ring)
+        radii = np.zeros(len(pts))
+        radii[[1, -2]] = sh.handle_corner
+    else:
+        pts = ms.square_points(e_top, e_bot, n_top, n_bot, p.handle_reach, sh.handle_slant, max(3, sh.handle_segments))
+        radii = np.full(len(pts), sh.handle_corner)
+    return ms.rounded_polyline(pts, radii)
+
+
+def _frames(line: np.ndarray, n_top: np.ndarray, n_bot: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit tangents T and in-plane normals W = T × y (both K×2 in x–z) and arc lengths (K,)."""
     d = np.gradient(line, axis=0)
-    d[0], d[-1] = n_wall, -n_wall
+    d[0], d[-1] = n_top, -n_bot
     t = d / np.linalg.norm(d, axis=1, keepdims=True)
     w = np.stack([-t[:, 1], t[:, 0]], axis=1)  # (Tx, 0, Tz) × (0, 1, 0) = (−Tz, 0, Tx)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
@@ -263,62 +254,106 @@ def _blend_length(p: MugParams) -> float:
     return max(0.006, 1.5 * p.handle_thickness)
 
 
-def _hole_polygon(p: MugParams, body: _Body) -> np.ndarray:
+def _hole_polygon(p: MugParams, body: WallProfile) -> np.ndarray:
     """The handle's hole in the plane y = 0 as a closed polygon in (x, z): the tube's inner edge
     from the upper to the lower attachment, closed along the wall."""
-    line, n_wall = _centreline(p, body)
-    _, w, _ = _frames(line, n_wall)
-    return line - 0.5 * p.handle_thickness * w
+    line, n_top, n_bot = _centreline(p, body)
+    _, w, _ = _frames(line, n_top, n_bot)
+    inner = line - 0.5 * p.handle_thickness * w
+    if not body.curved:
+        return inner
+    z = np.linspace(inner[-1, 1], inner[0, 1], 34)[1:-1]
+    return np.concatenate([inner, np.stack([body.r_out(z), z], axis=1)])
 
 
-def _polygon_centroid(poly: np.ndarray) -> tuple[np.ndarray, float]:
-    x, y = poly[:, 0], poly[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    area = 0.5 * cross.sum()
-    cx = ((x + xn) * cross).sum() / (6 * area)
-    cy = ((y + yn) * cross).sum() / (6 * area)
-    return np.array([cx, cy]), float(abs(area))
+def _hole_columns(p: MugParams, body: WallProfile) -> int:
+    """Half the number of grid columns across each attachment hole."""
+    dtheta = 2 * np.pi / COLUMNS
+    return max(2, int(round(0.5 * p.handle_width / (float(body.r_out(p.handle_top)) * dtheta))))
 
 
-def _distance_to_polygon(point: np.ndarray, poly: np.ndarray) -> float:
-    a, b = poly, np.roll(poly, -1, axis=0)
-    ab = b - a
-    t = np.clip(((point - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-18), 0, 1)
-    return float(np.linalg.norm(a + t[:, None] * ab - point, axis=1).min())
+def _band(p: MugParams, body: WallProfile) -> float:
+    """Half-angle (radians) of the handle side's stripe that surface displacement leaves alone."""
+    return (_hole_columns(p, body) + 2) * 2 * np.pi / COLUMNS
 
 
 def _handle_problem(p: MugParams) -> str | None:
     """Why the handle of ``p`` cannot be built (None when it can)."""
-    body = _Body(p)
+    body = WallProfile(p)
+    lim = _CLASSIC if p.shape is None else _WIDE
     t = p.handle_thickness
-    lo = p.fillet + t / 2 + 0.004
-    hi = body.z_rim - p.lip_height - t / 2 - 0.004
+    if p.shape is None:
+        lo, hi = p.fillet + t / 2 + 0.004, body.z_rim - p.lip_height - t / 2 - 0.004
+    else:
+        lo, hi = _wide_bounds(asdict(p), p.shape.flare_height)(t)
     if not (lo <= p.handle_bottom and p.handle_top <= hi):
         return "attachment outside the straight wall"
-    if p.handle_top - p.handle_bottom < t + 0.02:
+    if p.handle_top - p.handle_bottom < t + lim.span:
         return "attachments too close"
-    line, n_wall = _centreline(p, body)
-    tang, w, s = _frames(line, n_wall)
+    line, n_top, n_bot = _centreline(p, body)
+    tang, w, s = _frames(line, n_top, n_bot)
     b = t / 2
-    if (line[:, 1] + b * np.abs(w[:, 1])).max() > p.height - 0.003:
+    if (line[:, 1] + b * np.abs(w[:, 1])).max() > p.height - lim.rim_clear:
         return "handle above the rim"
     interior = (s > _blend_length(p)) & (s < s[-1] - _blend_length(p))
-    gap = (line - np.array([float(body.r_out(0.0)), 0.0])) @ n_wall
-    if (gap[interior] < b + 0.003).any():
+    if (body.wall_gap(line)[interior] < b + lim.clearance).any():
         return "handle touches the body"
     turn = np.arccos(np.clip((tang[2:] * tang[:-2]).sum(1), -1, 1))
     radius = (s[2:] - s[:-2]) / np.maximum(turn, 1e-12)
     if (radius < 1.4 * b).any():
         return "handle bends too tightly"
     poly = _hole_polygon(p, body)
-    centre, area = _polygon_centroid(poly)
-    if area < 2e-4 or _distance_to_polygon(centre, poly) < 0.004:
+    centre, area = ms.polygon_centroid(poly)
+    if area < lim.hole_area or ms.distance_to_polygon(centre, poly) < lim.hole_inset:
         return "handle hole too small"
+    return None if p.shape is None else _wide_problem(p, body, line, w)
+
+
+def _wide_problem(p: MugParams, body: WallProfile, line: np.ndarray, w: np.ndarray) -> str | None:
+    """The wide world's extra checks of a handle (centreline ``line``, normals ``w``) and body."""
+    b, sh = 0.5 * p.handle_thickness, p.shape
+    if (line[:, 1] - b * np.abs(w[:, 1])).min() < 0.002:
+        return "handle below the base"
+    if np.hypot(line[:, 0] + b, 0.5 * p.handle_width).max() > MAX_EXTENT:
+        return "handle outside the perception grid"
+    corner = 1.0 / np.cos(np.pi / sh.facets) if sh.facets else 1.0
+    if (float(body.r_out(np.linspace(0, p.height, 64)).max()) + p.lip) * corner + sh.noise_amplitude > MAX_EXTENT:
+        return "body outside the perception grid"
+    if sh.facets and (_hole_columns(p, body) + 1) * 2 * np.pi / COLUMNS > np.pi / sh.facets:
+        return "handle wider than a facet"
     return None
 
 
-# --- assembly ----------------------------------------------------------------------------------
+def _body_problem(p: MugParams) -> str | None:
+    """Why the wide-world body of ``p`` cannot be built (None when it can)."""
+    body = WallProfile(p)
+    z = np.linspace(0.0, p.height, 200)
+    r = body.r_out(z)
+    if p.wall > 0.45 * r[z >= p.bottom].min():
+        return "cavity narrower than 55 % of the body"
+    if np.abs(body.dr(z[z >= p.fillet])).max() > 1.0:
+        return "wall too steep"
+    r_fs = float(body.r_out(p.fillet)) - p.fillet
+    if r_fs - (p.foot_width + p.foot_recess if p.foot else 0.0) < 0.006:
+        return "base too small"
+    outer = body.outer_profile()[0]
+    outer = outer[np.flatnonzero(outer[:, 1] == 0.0)[-1]:]  # from the base's rim on, z increases
+    inner = body.inner_profile()[0]
+    if inner[-1, 0] < 0.002 or (np.interp(inner[:, 1], outer[:, 1], outer[:, 0]) - inner[:, 0]).min() < 0.001:
+        return "wall too thin near the base"
+    return None
+
+
+def _shaped_columns(p: MugParams, body: WallProfile, profile: np.ndarray, thetas: np.ndarray, n_outer: int) -> np.ndarray:
+    """Grid columns (N×M×3, metres) of ``profile`` (its first ``n_outer`` points: the outer side)
+    revolved to ``thetas`` with the wide world's facets and surface displacement."""
+    sh, z = p.shape, profile[:, 1]
+    offset = ms.surface_offset(sh, thetas, z, np.arange(len(z)) < n_outer, body.r_out, body.dr, _band(p, body), *body.skin_range())
+    scale = np.where(z > p.height, 1.0, ms.facet_scale(thetas, sh.facets)[:, None])  # the envelope's cap stays round
+    r = scale * profile[None, :, 0] + offset
+    c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
+    return np.stack([r * c, r * s, np.broadcast_to(z, r.shape)], axis=-1)
+
 
 
 def _hole_loops(k: int, top_row: int, bottom_row: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -335,28 +370,31 @@ def _hole_loops(k: int, top_row: int, bottom_row: int) -> tuple[np.ndarray, np.n
 
 
 def _body_with_handle(
-    p: MugParams, body: _Body, profile: np.ndarray, pole_bottom: float, pole_top: float,
-    top_row: int, bottom_row: int,
+    p: MugParams, body: WallProfile, profile: np.ndarray, pole_bottom: float, pole_top: float,
+    top_row: int, bottom_row: int, n_outer: int,
 ) -> Mesh:
     thetas = 2 * np.pi * np.arange(COLUMNS) / COLUMNS
     dtheta = thetas[1]
-    k = max(2, int(round(0.5 * p.handle_width / (float(body.r_out(p.handle_top)) * dtheta))))
+    k = _hole_columns(p, body)
     skip = np.zeros((COLUMNS, len(profile) - 1), dtype=bool)
     cols = np.arange(-k, k) % COLUMNS
     for row in (top_row, bottom_row):
         skip[np.ix_(cols, np.arange(row, row + HOLE_ROWS))] = True
-    surf = grid_surface(revolve(profile, thetas), np.array([0, 0, pole_bottom]), np.array([0, 0, pole_top]), skip)
+    columns = revolve(profile, thetas) if p.shape is None else _shaped_columns(p, body, profile, thetas, n_outer)
+    surf = grid_surface(columns, np.array([0, 0, pole_bottom]), np.array([0, 0, pole_top]), skip)
     upper, lower, uv = _hole_loops(k, top_row, bottom_row)
     loop_a = surf.index[upper[:, 0] % COLUMNS, upper[:, 1]]
     loop_b = surf.index[lower[:, 0] % COLUMNS, lower[:, 1]]
 
-    line, n_wall = _centreline(p, body)
-    _, w, s = _frames(line, n_wall)
+    line, n_top, n_bot = _centreline(p, body)
+    _, w, s = _frames(line, n_top, n_bot)
     phi = np.arctan2(uv[:, 1], uv[:, 0])
     ellipse = np.stack([np.cos(phi), np.sin(phi)], axis=1)
     blend = smoothstep(np.minimum(s, s[-1] - s) / _blend_length(p))[1:-1, None, None]
     a_end = np.where(np.arange(1, len(s) - 1) < len(s) / 2,
                      float(body.r_out(p.handle_top)), float(body.r_out(p.handle_bottom))) * np.sin(k * dtheta)
+    if p.shape is not None:  # a faceted hole's corners lie on the flat face, farther out
+        a_end = a_end * float(ms.facet_scale(k * dtheta, p.shape.facets))
     a = (1 - blend[:, :, 0]) * a_end[:, None] + blend[:, :, 0] * (0.5 * p.handle_width)  # (R, 1)
     coords = (1 - blend) * uv[None] + blend * ellipse[None]  # (R, L, 2): (alpha, beta)
     b = 0.5 * p.handle_thickness
@@ -378,7 +416,7 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     problem = _handle_problem(p)
     if problem is not None:
         raise ValueError(f"invalid mug parameters: {problem}")
-    body = _Body(p)
+    body = WallProfile(p)
     outer, pole_bottom, _first_wall, top_row, bottom_row = body.outer_profile()
     inner, pole_inner = body.inner_profile()
     solid_profile = np.concatenate([outer, body.rim(np.pi), inner])
@@ -388,14 +426,24 @@ def build_mug(p: MugParams, seed: int = -1) -> Instance:
     # (exactly coplanar neighbours trip some self-intersection tests)
     cap = np.array([(c_top * (1 - j / 5), p.height + CAP_DOME * (1 - (1 - j / 5) ** 2)) for j in range(1, 5)])
     env_profile = np.concatenate([outer, rim_half, cap])
-    mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row)
-    envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row)
-    centre, _ = _polygon_centroid(_hole_polygon(p, body))
+    mesh = _body_with_handle(p, body, solid_profile, pole_bottom, pole_inner, top_row, bottom_row, len(outer))
+    envelope = _body_with_handle(p, body, env_profile, pole_bottom, p.height + CAP_DOME, top_row, bottom_row, len(outer))
+    centre, _ = ms.polygon_centroid(_hole_polygon(p, body))
     keypoints = {
         "bottom_center": np.array([0.0, 0.0, 0.0]),
         "top_center": np.array([0.0, 0.0, p.height]),
         "handle_center": np.array([centre[0], 0.0, centre[1]]),
     }
-    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(p).items()}
-    params = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in params.items()}
-    return Instance("mug", int(seed), params, mesh, envelope, keypoints, p.color)
+    return Instance("mug", int(seed), _params_dict(p), mesh, envelope, keypoints, p.color)
+
+
+def _params_dict(p: MugParams) -> dict:
+    """``p`` as JSON-serialisable values; a wide mug's MugShape fields join the classic ones
+    with ``world`` = "wide" (a classic mug's dict has only the classic fields)."""
+    fields = asdict(p)
+    shape = fields.pop("shape")
+    if shape is not None:
+        fields.update(world="wide", **shape)
+        fields["patches"] = [list(patch) for patch in shape["patches"]]
+    params = {k: (list(v) if isinstance(v, tuple) else v) for k, v in fields.items()}
+    return {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in params.items()}
