@@ -58,8 +58,8 @@ CATEGORIES: dict[str, Category] = {
     "shoe": Category(
         name="shoe",
         keypoints={
-            "toe": "front-most point of the sole at ground level",
-            "heel_bottom": "rear-most point of the sole at ground level",
+            "toe": "front-most point of the sole at the outsole's bottom edge (raised by the toe spring)",
+            "heel_bottom": "rear-most point of the sole at the outsole's bottom edge (ground level unless the sole rockers up at the heel)",
             "heel_top": "top of the heel counter, at the back of the collar",
             "tongue": "top of the tongue, front of the collar opening",
         },

@@ -14,7 +14,8 @@ import pytest
 from kpamctl.synth.instance import raycasting_scene_of
 from kpamctl.synth.mesh_utils import closed_manifold_problems, signed_volume
 from kpamctl.synth.mug import build_mug, make_mug, sample_mug_params
-from kpamctl.synth.mug_shapes import FAMILIES, WIDE_HANDLES, WallProfile, facet_scale
+from kpamctl.synth.mug_families import FAMILIES, WIDE_HANDLES
+from kpamctl.synth.mug_shapes import WallProfile, facet_scale
 
 WIDE_SEEDS = range(0, 60)
 GRID_RADIUS_M = 0.085
@@ -109,7 +110,7 @@ def test_every_family_handle_and_modifier_appears(wide):
     params = [inst.params for inst in wide.values()]
     assert {p["family"] for p in params} == set(FAMILIES)
     assert {p["handle_shape"] for p in params} == set(WIDE_HANDLES)
-    for flag in ("thick_wall", "small_handle", "handle_near_rim"):
+    for flag in ("thick_wall", "small_body", "small_handle", "handle_near_rim"):
         assert any(p[flag] for p in params), flag
     assert any(p["facets"] >= 6 for p in params) and all(p["facets"] <= 14 for p in params)
     assert any(p["noise_amplitude"] > 0 for p in params) and any(p["patches"] for p in params)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import Annotated, Optional
 from enum import Enum
 
 import typer
@@ -62,3 +64,22 @@ def _camera_options(text: str | None) -> dict | None:
                 raise typer.BadParameter(f"{k}={out[k]}: not a whole number of pixels", param_hint="--camera")
             out[k] = int(out[k])
     return out
+
+
+#: ``--world``: the synthetic world procedural objects come from (:data:`kpamctl.synth.instance.WORLDS`).
+WorldOption = Annotated[Optional[str], typer.Option(
+    "--world", help="Synthetic world of the procedural objects: wide (default: the original families and the wider ones "
+                    "real objects have) or classic (the original generator, for comparisons).")]
+
+
+def _world_option(world: str | None, meshes: Path | None = None, meshes_flag: str = "--meshes") -> str:
+    """The synthetic world ``--world`` names (default: the package's), a usage error (exit 2) for an
+    unknown one or when the objects are the user's meshes (``meshes``), which belong to no world."""
+    from kpamctl.synth.instance import DEFAULT_WORLD, WORLDS
+
+    if world is not None and meshes is not None:
+        raise typer.BadParameter(f"--world picks procedural objects; with {meshes_flag} the objects are your meshes",
+                                 param_hint="--world")
+    if world is not None and world not in WORLDS:
+        raise typer.BadParameter(f"unknown world {world!r}; choose from {', '.join(WORLDS)}", param_hint="--world")
+    return DEFAULT_WORLD if world is None else world

@@ -8,7 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from kpamctl.commands.common import ModelKind, OutputFormat, SchemaName, _camera_options, _finite, _positive  # noqa: F401
+from kpamctl.commands.common import (ModelKind, OutputFormat, SchemaName, WorldOption, _camera_options, _finite,  # noqa: F401
+                                     _positive, _world_option)
 
 
 def synth(
@@ -20,13 +21,14 @@ def synth(
     scale: Annotated[Optional[float], typer.Option("--scale", callback=_positive, help="With --mesh: multiply the mesh and keypoint coordinates by this (0.001 for millimetres) instead of detecting the units by size.")] = None,
     no_noise: Annotated[bool, typer.Option("--no-noise", help="Render without the sensor noise model.")] = False,
     camera: Annotated[Optional[str], typer.Option("--camera", help="Override the camera draw: distance=0.8,elevation_deg=50,azimuth_deg=10,width=640,height=480,fx=525,target=x;y;z")] = None,
+    world: WorldOption = None,
 ) -> None:
     """Render a synthetic RGBD frame of SPEC's scene with a never-seen instance; ground truth goes to a separate file."""
     from kpamctl.synth import synth_frame
 
     camera_options = _camera_options(camera)
     result = synth_frame(spec, seed, output, mesh=mesh, keypoints_json=keypoints, noise=not no_noise, camera=camera_options,
-                         mesh_scale=scale)
+                         mesh_scale=scale, world=_world_option(world, mesh, "--mesh"))
     if result.repairs:
         typer.echo(result.repairs, err=True)
     typer.echo(f"wrote {result.frame_path} and {result.truth_path} ({result.category} seed {result.seed}, {result.visible_pixels} object pixels)")
@@ -39,6 +41,7 @@ def synth_dataset_cmd(
     output: Annotated[Path, typer.Option("-o", "--output", help="Dataset folder (resumable).")] = Path("dataset"),
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 2,
     seed_offset: Annotated[int, typer.Option("--seed-offset", min=0, help="First seed within the split's range.")] = 0,
+    world: WorldOption = None,
 ) -> None:
     """Write perception training samples (deterministic by seed, resumable) with a progress bar."""
     from kpamctl.category import CATEGORIES
@@ -50,7 +53,7 @@ def synth_dataset_cmd(
     if category not in CATEGORIES:
         raise InputError(f"unknown category '{category}'; known: {', '.join(CATEGORIES)}")
     check_outputs({}, folders={"-o/--output": output})
-    result = synth_dataset(category, split, n, output, workers=workers, seed_offset=seed_offset)
+    result = synth_dataset(category, split, n, output, workers=workers, seed_offset=seed_offset, world=_world_option(world))
     typer.echo(f"{output}: {result.written} written, {result.skipped} already there, {result.samples_per_s:.1f} samples/s")
 
 
@@ -109,13 +112,14 @@ def eval_perception_cmd(
     placements: Annotated[Optional[int], typer.Option("--placements", min=1, help="With --meshes: frames per mesh, each a different placement, camera and noise (default 5).")] = None,
     seed_offset: Annotated[int, typer.Option("--seed-offset", min=0, help="First seed within the test range.")] = 0,
     weights: Annotated[Optional[Path], typer.Option("--weights", help="Weights folder (default: the package's).")] = None,
+    world: WorldOption = None,
 ) -> None:
     """Perception accuracy on held-out synthetic instances (or real meshes), with the observed-only and template baselines."""
     from kpamctl.eval.perception import eval_perception
 
     instances, placements = _objects_option(instances, meshes, placements, 200, ("--seed-offset", seed_offset))
     report = eval_perception(category, instances, seed_offset=seed_offset, weights_dir=weights, meshes=meshes,
-                             placements=placements)
+                             placements=placements, world=_world_option(world, meshes))
     typer.echo(json.dumps({k: v for k, v in report.items() if k != "summary"}, indent=2, default=float))
     typer.echo(report["summary"])
 
@@ -131,6 +135,7 @@ def eval_cmd(
     geometry: Annotated[Optional[list[str]], typer.Option("--geometry", help="completion (kPAM-SC), none (keypoints only, as kPAM) or template; repeat to compare on the same instances.")] = None,
     physics: Annotated[bool, typer.Option("--physics", help="Also execute each plan in MuJoCo against the true mesh (the physics extra).")] = False,
     no_pages: Annotated[bool, typer.Option("--no-pages", help="Do not write viewer pages for failed trials.")] = False,
+    world: WorldOption = None,
 ) -> None:
     """Synth → perceive → plan → check on never-seen instances; a Table-II-style results.md; last line task=… n=… success=…."""
     from kpamctl.eval.trials import run_eval
@@ -139,7 +144,7 @@ def eval_cmd(
     instances, placements = _objects_option(instances, meshes, placements, 50, ("--seed", seed))
     check_outputs({}, inputs=[spec], folders={"-o/--output": output})
     summary = run_eval(spec, instances, seed=seed, workers=workers, out_dir=output, geometries=geometry or ["completion"],
-                       physics=physics, pages=not no_pages, meshes=meshes, placements=placements)
+                       physics=physics, pages=not no_pages, meshes=meshes, placements=placements, world=_world_option(world, meshes))
     for g in summary.geometries:
         r = summary.rows[g]
         typer.echo(f"{g:10s} success {r['successes']}/{r['trials']}  grasp {r['grasp_failures']}  planning {r['planning_failures']}  "

@@ -42,6 +42,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.geometry.meshing import sample_surface
@@ -84,13 +85,15 @@ def eval_perception(
     stream: TextIO | None = None,
     meshes: str | os.PathLike[str] | None = None,
     placements: int = 5,
+    world: str = DEFAULT_WORLD,
 ) -> dict[str, Any]:
     """Evaluate perception on ``instances`` test seeds (module docstring) — or, with ``meshes`` (a
     folder; ``instances`` None), on ``placements`` frames of each of its meshes; returns the report
     dict, whose ``summary`` is the line ``category=… kp_mean_mm=… iou=… chamfer_mm=… ms=…``.
 
     ``spec``: the scene (default: the category's default spec); ``work_dir``: where the frames go
-    (default: a temporary folder, removed afterwards).
+    (default: a temporary folder, removed afterwards); ``world``: the synthetic world the test
+    instances come from (:data:`kpamctl.synth.instance.WORLDS`).
     """
     from kpamctl.errors import KpamError
     from kpamctl.eval.mesh_set import mesh_trials, scan_meshes
@@ -103,6 +106,7 @@ def eval_perception(
         raise InputError(f"unknown category '{category}'; known: {', '.join(CATEGORIES)}")
     if (instances is None) == (meshes is None):
         raise InputError("give either a number of instances or a folder of meshes (--instances N or --meshes DIR), not both")
+    check_world(world)
     if instances is not None and instances < 1:
         raise InputError(f"instances must be ≥ 1, got {instances}")
     for kind in ("keypoints", "completion"):
@@ -127,7 +131,7 @@ def eval_perception(
             frame_path = folder / (f"frame_{mesh.key}.npz" if mesh is not None else f"frame_{seed}.npz")
             tag: dict[str, Any] = {"mesh": mesh.name, "placement": mesh.placement} if mesh is not None else {}
             if mesh is None:
-                res = synth_frame(spec_path, seed, frame_path)
+                res = synth_frame(spec_path, seed, frame_path, world=world)
             else:
                 try:
                     res = synth_frame(spec_path, seed, frame_path, mesh=mesh.mesh, keypoints_json=mesh.keypoints)
@@ -193,7 +197,7 @@ def eval_perception(
     if meshes is not None:
         report.update({"meshes": str(Path(meshes).resolve()), "placements": placements})
     else:
-        report.update({"seeds": [seeds.start, seeds.stop - 1], "split": "test"})
+        report.update({"seeds": [seeds.start, seeds.stop - 1], "split": "test", "world": world})
     report.update({
         "spec": str(spec_path),
         "noise": True,

@@ -44,6 +44,9 @@ class TrialResult:
     """Real-mesh trials: the placement index (the seed is :func:`kpamctl.eval.mesh_set.placement_seed`)."""
     repairs: str = ""
     """Real-mesh trials: the mesh intake's one-line repair report ("" when the mesh needed none)."""
+    family: str = ""
+    """Procedural trials: the instance's design family (its ``family`` parameter; "" when its
+    generator records none)."""
 
     @property
     def success(self) -> bool:
@@ -65,6 +68,10 @@ class EvalSummary:
     """Real-mesh runs: per mesh name, its row (:func:`summarise_meshes`); None for instances."""
     meshes_dir: str | None = None
     placements: int | None = None
+    family_rows: dict[str, dict[str, Any]] | None = None
+    """Procedural runs: per design family, its row (:func:`kpamctl.eval.summary.summarise_families`)."""
+    world: str | None = None
+    """Procedural runs: the synthetic world of the instances."""
 
     def last_line(self) -> str:
         """``task=… n=… success=…`` for kPAM-SC's own geometry (the first requested)."""

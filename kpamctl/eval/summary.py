@@ -70,6 +70,38 @@ def summarise_meshes(trials: list[TrialResult]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def summarise_families(trials: list[TrialResult]) -> dict[str, dict[str, Any]]:
+    """Per design family of the instances (sorted by name; "" counts as ``unrecorded``): trials,
+    successes, physics successes (None without physics) and the failures by outcome class."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in sorted({t.family for t in trials}):
+        mine = [t for t in trials if t.family == name]
+        sims = [t.physics for t in mine if t.physics is not None]
+        failed = [t for t in mine if not t.success]
+        out[name or "unrecorded"] = {
+            "trials": len(mine),
+            "successes": sum(t.success for t in mine),
+            "physics_successes": sum(bool(s.get("success")) for s in sims) if sims else None,
+            "failures": {o: sum(t.outcome == o for t in failed) for o in OUTCOMES if any(t.outcome == o for t in failed)},
+        }
+    return out
+
+
+def family_table(rows: dict[str, dict[str, Any]], physics: bool) -> list[str]:
+    """The per-family section of results.md: one row per design family."""
+    head = ["family", "trials", "successes"] + (["physics successes"] if physics else []) + ["failures"]
+    lines = ["## Per design family", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, r in rows.items():
+        n = r["trials"]
+        cells = [name, str(n), f"{r['successes']} ({100 * r['successes'] / n:.0f}%)"]
+        if physics:
+            ph = r.get("physics_successes") or 0
+            cells.append(f"{ph} ({100 * ph / n:.0f}%)")
+        cells.append(", ".join(f"{o} {c}" for o, c in r["failures"].items()) or "none")
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def disagreements(trials: list[TrialResult]) -> list[dict[str, Any]]:
     """The trials whose kinematic judge (``kpamctl check --truth``) and physics (``kpamctl
     simulate``) disagree: seed, both verdicts, and why — the physical failure mode
@@ -97,7 +129,7 @@ def markdown(summary: EvalSummary, spec_path: str, seed: int, workers: int) -> s
     """The Table-II-style Markdown report, with the failed trials listed (and linked to pages)."""
     physics = any(r.get("physics_success_rate") is not None for r in summary.rows.values())
     objects = (f"--meshes {summary.meshes_dir} --placements {summary.placements}" if summary.mesh_rows is not None
-               else f"--instances {summary.n} --seed {seed}")
+               else f"--instances {summary.n} --seed {seed}" + (f" --world {summary.world}" if summary.world else ""))
     lines = [f"# kpamctl eval — {summary.task}", "",
              f"`kpamctl eval {spec_path} {objects} --workers {workers} "
              + " ".join(f"--geometry {g}" for g in summary.geometries) + (" --physics" if physics else "") + "`", "",
@@ -119,6 +151,8 @@ def markdown(summary: EvalSummary, spec_path: str, seed: int, workers: int) -> s
         if physics:
             cells.insert(3, f"{r.get('physics_successes', 0)} ({100 * (r['physics_success_rate'] or 0):.0f}%)")
         lines.append("| " + " | ".join(cells) + " |")
+    if summary.family_rows:
+        lines += ["", *family_table(summary.family_rows, physics)]
     if summary.mesh_rows is not None:
         lines += ["", *mesh_table(summary.mesh_rows, physics, GEOMETRY_LABEL.get(summary.geometries[0], summary.geometries[0]))]
     disagree = [d for g in summary.geometries for d in summary.rows[g].get("disagreements", [])]

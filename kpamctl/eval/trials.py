@@ -44,11 +44,12 @@ import numpy as np
 
 from kpamctl.errors import InputError, KpamError
 from kpamctl.eval.mesh_set import MeshTrial
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 from kpamctl.fileio import read_json, write_atomic
 from kpamctl.eval.records import (GRASP_CHECKS, OUTCOMES, TRIAL_VERSION, UNUSABLE, EvalSummary,  # noqa: F401  (re-exported)
                                   TrialResult)
 from kpamctl.eval.summary import (GEOMETRY_LABEL, disagreements, markdown, mesh_table, summarise,  # noqa: F401
-                                  summarise_meshes)
+                                  summarise_families, summarise_meshes)
 
 # --- one trial -------------------------------------------------------------------------------
 
@@ -67,12 +68,14 @@ def _trial_file(out_dir: Path, geometry: str, key: int | str) -> Path:
     return out_dir / "trials" / geometry / f"{key}.json"
 
 
-def _config(spec_path: str, physics: bool, mesh: MeshTrial | None = None) -> dict[str, Any]:
+def _config(spec_path: str, physics: bool, mesh: MeshTrial | None = None, world: str = DEFAULT_WORLD) -> dict[str, Any]:
     """What a finished trial must match to be reused: version, spec, physics and, for a real
-    mesh, the seed and both files' SHA-256."""
+    mesh, the seed and both files' SHA-256 (for a procedural instance, its synthetic world)."""
     config: dict[str, Any] = {"version": TRIAL_VERSION, "spec": str(Path(spec_path).resolve()), "physics": bool(physics)}
     if mesh is not None:
         config["mesh"] = {"seed": mesh.seed, "sha256": mesh.mesh_sha256, "keypoints_sha256": mesh.keypoints_sha256}
+    else:
+        config["world"] = world
     return config
 
 
@@ -141,9 +144,10 @@ def judge_trajectory(traj_path: Path, spec_path: str, truth_path: Path) -> tuple
 
 
 def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, physics: bool = False,
-             pages: bool = True, mesh: MeshTrial | None = None) -> list[TrialResult]:
-    """All requested geometries' trials on one seed (those already on disk are reused); with
-    ``mesh``, on that placement of a real mesh (``seed`` is then ``mesh.seed``)."""
+             pages: bool = True, mesh: MeshTrial | None = None, world: str = DEFAULT_WORLD) -> list[TrialResult]:
+    """All requested geometries' trials on one seed of the synthetic ``world`` (those already on
+    disk are reused); with ``mesh``, on that placement of a real mesh (``seed`` is then
+    ``mesh.seed``)."""
     from kpamctl.eval.baselines import object_for
     from kpamctl.perception.perceive import perceive
     from kpamctl.plan.perceived import plan_perceived
@@ -155,7 +159,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     if mesh is not None:
         seed = mesh.seed
     key: int | str = mesh.key if mesh is not None else seed
-    config = _config(spec_path, physics, mesh)
+    config = _config(spec_path, physics, mesh, world)
     done = {g: _load_done(_trial_file(out, g, key), config) for g in geometries}
     todo = [g for g in geometries if done[g] is None]
     if not todo:
@@ -166,7 +170,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     frame = frames / f"{key}.npz"
     t0 = time.perf_counter()
     if mesh is None:
-        res = synth_frame(spec_path, seed, frame)
+        res = synth_frame(spec_path, seed, frame, world=world)
     else:
         try:
             res = synth_frame(spec_path, seed, frame, mesh=mesh.mesh, keypoints_json=mesh.keypoints)
@@ -184,12 +188,14 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     with np.load(res.truth_path, allow_pickle=False) as f:  # judging only, after perception
         names = [str(s) for s in f["keypoint_names"]]
         kp_true = {n: np.asarray(f["keypoints"][i], float) for i, n in enumerate(names)}
+        family = str(json.loads(str(f["params"])).get("family", "")) if mesh is None else ""
     kp_err = ({n: round(float(np.linalg.norm(perception.keypoints[i] - kp_true[n])) * 1000, 3)
                for i, n in enumerate(perception.keypoint_names)} if perception is not None else {})
     results: dict[str, TrialResult] = {g: r for g, r in done.items() if r is not None}
     for g in todo:
         trial = TrialResult(seed, g, "planning failure", kp_err_mm=kp_err, config=config,
-                            times_s={"synth": round(synth_s, 4), "perceive": round(perceive_s, 4)}, **mesh_fields)
+                            times_s={"synth": round(synth_s, 4), "perceive": round(perceive_s, 4)}, family=family,
+                            **mesh_fields)
         results[g] = trial
         if perception is None:
             trial.reason = f"perception: {perceive_error}"
@@ -303,9 +309,10 @@ DEFAULT_PLACEMENTS = 5
 def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: int = 0, workers: int = 1,
              out_dir: str | os.PathLike[str] = "eval", geometries: list[str] | None = None, physics: bool = False,
              pages: bool = True, progress: bool = True, stream: TextIO | None = None,
-             meshes: str | os.PathLike[str] | None = None, placements: int = DEFAULT_PLACEMENTS) -> EvalSummary:
-    """Run ``instances`` trials from the test seed ``seed`` (offset into the test range) for each
-    geometry — or, with ``meshes`` (a folder, see :mod:`kpamctl.eval.mesh_set`; ``instances`` then
+             meshes: str | os.PathLike[str] | None = None, placements: int = DEFAULT_PLACEMENTS,
+             world: str = DEFAULT_WORLD) -> EvalSummary:
+    """Run ``instances`` trials from the test seed ``seed`` (offset into the test range, instances
+    of the synthetic ``world``) for each geometry — or, with ``meshes`` (a folder, see :mod:`kpamctl.eval.mesh_set`; ``instances`` then
     None), ``placements`` trials per mesh of the folder; returns the summary and writes
     DIR/summary.json and DIR/results.md. The folder is checked before any trial runs."""
     from kpamctl.eval.mesh_set import mesh_trials, scan_meshes
@@ -315,6 +322,7 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
 
     if (instances is None) == (meshes is None):
         raise InputError("give either a number of instances or a folder of meshes (--instances N or --meshes DIR), not both")
+    check_world(world)
     spec_path = str(spec_path)
     geometries = list(geometries or ["completion"])
     for g in geometries:
@@ -345,12 +353,12 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
 
     if workers <= 1:
         for i, (s, m) in enumerate(jobs):
-            tally(i, run_seed(spec_path, s, geometries, str(out), physics, pages, m))
+            tally(i, run_seed(spec_path, s, geometries, str(out), physics, pages, m, world))
     else:
         import multiprocessing as mp
 
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-            futures = [pool.submit(run_seed, spec_path, s, geometries, str(out), physics, pages, m) for s, m in jobs]
+            futures = [pool.submit(run_seed, spec_path, s, geometries, str(out), physics, pages, m, world) for s, m in jobs]
             for i, fut in enumerate(futures):
                 tally(i, fut.result())
     bar.close()
@@ -363,7 +371,9 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
         summary.meshes_dir, summary.placements = str(meshes), placements
         record.update({"meshes": str(Path(meshes).resolve()), "placements": placements, "mesh_rows": summary.mesh_rows})
     else:
-        record.update({"seeds": [jobs[0][0], jobs[-1][0]], "split": "test"})
+        summary.family_rows, summary.world = summarise_families(trials[geometries[0]]), world
+        record.update({"seeds": [jobs[0][0], jobs[-1][0]], "split": "test", "world": world,
+                       "family_rows": summary.family_rows})
     record.update({"geometries": geometries, "physics": physics, "rows": rows})
     write_atomic(summary.summary_path, json.dumps(record, indent=2) + "\n")
     write_atomic(summary.table_path, markdown(summary, spec_path, seed, workers))

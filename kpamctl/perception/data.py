@@ -35,6 +35,9 @@ class SampleSet:
     inputs: np.ndarray
     keypoints: np.ndarray
     targets: np.ndarray
+    world: str = "classic"
+    """The synthetic world the samples come from (``dataset.json``; folders written before worlds
+    existed hold classic samples)."""
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -44,6 +47,7 @@ class SampleSet:
         return {
             "dir": str(self.directory),
             "split": self.split,
+            "world": self.world,
             "samples": len(self),
             "seed_min": int(self.seeds.min()) if len(self) else None,
             "seed_max": int(self.seeds.max()) if len(self) else None,
@@ -115,4 +119,4 @@ def load_samples(
         seeds[i] = int(s["seed"])
         bar.step()
     bar.close()
-    return SampleSet(d, category, split, seeds, inputs, keypoints, targets)
+    return SampleSet(d, category, split, seeds, inputs, keypoints, targets, str(manifest.get("world", "classic")))

@@ -48,7 +48,7 @@ from kpamctl.perception.grid import (CROP_MARGIN, GRID_N, MIN_POINTS, SAMPLE_FOR
                                      grid_origin, observation_frame)
 from kpamctl.errors import InputError
 from kpamctl.fileio import read_json, write_atomic
-from kpamctl.synth.instance import envelope_occupancy, make_instance, solid_occupancy
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world, envelope_occupancy, make_instance, solid_occupancy
 from kpamctl.synth.mesh_utils import signed_volume, transform_points
 from kpamctl.npz_io import TEMP_GLOB, write_npz_atomic
 from kpamctl.synth.objects import procedural_object
@@ -80,9 +80,12 @@ def _back_project(view: SynthView) -> tuple[np.ndarray, np.ndarray]:
     return transform_points(view.T_world_camera, pc), np.stack([u, v], axis=1)
 
 
-def make_sample(ctx: SceneContext, category: str, seed: int, split: str, nthreads: int = 0) -> dict[str, np.ndarray]:
-    """The arrays of the training sample of ``seed`` (see the module docstring)."""
-    obj = procedural_object(category, seed)
+def make_sample(
+    ctx: SceneContext, category: str, seed: int, split: str, nthreads: int = 0, world: str = DEFAULT_WORLD
+) -> dict[str, np.ndarray]:
+    """The arrays of the training sample of ``seed`` in the synthetic ``world`` (see the module
+    docstring)."""
+    obj = procedural_object(category, seed, world)
     view = synth_view(ctx, obj, seed, noise=True, nthreads=nthreads, crop_margin=RENDER_MARGIN)
     pts_world, pix = _back_project(view)
     T_wo = observation_frame(pts_world, view.T_world_camera, ctx.support.z)
@@ -98,7 +101,7 @@ def make_sample(ctx: SceneContext, category: str, seed: int, split: str, nthread
     names = list(CATEGORIES[category].keypoints)
     kp_world = np.stack([view.keypoints_world[n] for n in names])
     T_cw = np.linalg.inv(view.T_world_camera)
-    inst = make_instance(category, seed)
+    inst = make_instance(category, seed, world)
     T_object_grid = np.linalg.inv(view.T_world_object) @ T_wo
     h, origin = VOXEL_SIZE[category], grid_origin(category)
     u, v = pix[:, 0] - wu0, pix[:, 1] - wv0
@@ -126,7 +129,7 @@ def make_sample(ctx: SceneContext, category: str, seed: int, split: str, nthread
         "category": np.array(category),
         "split": np.array(split),
         "seed": np.array(seed, dtype=np.int64),
-        "params": np.array(inst.params_json()),
+        "params": np.array(json.dumps(obj.params, sort_keys=True)),
         "visible_pixels": np.array(view.visible_pixels, dtype=np.int32),
         "format": np.array(SAMPLE_FORMAT),
     }
@@ -156,13 +159,14 @@ class DatasetResult:
 _worker_state: dict[str, Any] = {}
 
 
-def _init_worker(category: str, split: str, spec: str, out_dir: str, nthreads: int) -> None:
-    _worker_state.update(category=category, split=split, ctx=scene_context(spec), out_dir=Path(out_dir), nthreads=nthreads)
+def _init_worker(category: str, split: str, spec: str, out_dir: str, nthreads: int, world: str) -> None:
+    _worker_state.update(category=category, split=split, ctx=scene_context(spec), out_dir=Path(out_dir), nthreads=nthreads,
+                         world=world)
 
 
 def _work(seed: int) -> int:
     st = _worker_state
-    arrays = make_sample(st["ctx"], st["category"], seed, st["split"], st["nthreads"])
+    arrays = make_sample(st["ctx"], st["category"], seed, st["split"], st["nthreads"], st["world"])
     write_npz_atomic(sample_path(st["out_dir"], st["split"], seed), arrays, compress_level=1)
     return seed
 
@@ -193,11 +197,12 @@ class _Progress:
             self.stream.flush()
 
 
-def _manifest(category: str, split: str, spec: Path) -> dict[str, Any]:
+def _manifest(category: str, split: str, spec: Path, world: str) -> dict[str, Any]:
     return {
         "format": SAMPLE_FORMAT,
         "category": category,
         "split": split,
+        "world": world,
         "spec": str(spec),
         "keypoints": list(CATEGORIES[category].keypoints),
         "grid": {"n": GRID_N, "voxel_size": VOXEL_SIZE[category], "origin": grid_origin(category).tolist(),
@@ -213,9 +218,11 @@ def _check_manifest(path: Path, manifest: dict[str, Any]) -> None:
         except InputError:
             old = None
         keys = ("format", "category", "split", "grid")
-        if not isinstance(old, dict) or any(old.get(k) != manifest[k] for k in keys):
+        # a folder written before the worlds existed holds classic samples
+        if not isinstance(old, dict) or any(old.get(k) != manifest[k] for k in keys) \
+                or old.get("world", "classic") != manifest["world"]:
             raise InputError(
-                f"{path}: this folder holds a different dataset (format, category, split or grid differ); "
+                f"{path}: this folder holds a different dataset (format, category, split, world or grid differ); "
                 "use another out_dir"
             )
         return
@@ -234,23 +241,25 @@ def synth_dataset(
     progress: bool = True,
     spec: str | os.PathLike[str] | None = None,
     stream: TextIO | None = None,
+    world: str = DEFAULT_WORLD,
 ) -> DatasetResult:
     """Write the ``n`` samples of ``split`` from seed index ``seed_offset`` on into ``out_dir``.
 
     Existing samples are kept (resume). ``workers`` > 1 uses that many spawned processes; 1
     works in this process. ``spec``: the scene (default :func:`default_spec`). ``progress``: a
-    text progress bar on ``stream`` (default stderr). Two runs must not share an ``out_dir`` at
-    the same time.
+    text progress bar on ``stream`` (default stderr). ``world``: the synthetic world the objects
+    come from (recorded in ``dataset.json``). Two runs must not share an ``out_dir`` at the same time.
     """
     if category not in VOXEL_SIZE:
         raise InputError(f"no procedural generator for category {category!r}; known: {sorted(VOXEL_SIZE)}")
+    check_world(world)
     seeds = split_seeds(split, n, seed_offset)
     spec_path = Path(spec).resolve() if spec is not None else default_spec(category)
     task = load_spec(spec_path)  # validated here, before any worker starts
     if task.category != category:
         raise InputError(f"{spec_path}: the spec's category is {task.category!r}, not {category!r}")
     out = Path(out_dir)
-    _check_manifest(out / "dataset.json", _manifest(category, split, spec_path))
+    _check_manifest(out / "dataset.json", _manifest(category, split, spec_path, world))
     for stale in out.glob(TEMP_GLOB):  # left by a killed run
         stale.unlink(missing_ok=True)
     todo = [s for s in seeds if not sample_path(out, split, s).is_file()]
@@ -258,13 +267,13 @@ def synth_dataset(
     bar = _Progress(f"synth {category}/{split}", len(todo), stream or sys.stderr, progress)
     start = time.perf_counter()
     if workers <= 1 or len(todo) <= 1:
-        _init_worker(category, split, str(spec_path), str(out), 0)
+        _init_worker(category, split, str(spec_path), str(out), 0, world)
         for s in todo:
             result.written.append(_work(s))
             bar.step()
     else:
         ctx_mp = mp.get_context("spawn")
-        with ctx_mp.Pool(workers, _init_worker, (category, split, str(spec_path), str(out), 1)) as pool:
+        with ctx_mp.Pool(workers, _init_worker, (category, split, str(spec_path), str(out), 1, world)) as pool:
             for s in pool.imap_unordered(_work, todo, chunksize=1):
                 result.written.append(s)
                 bar.step()

@@ -24,6 +24,7 @@ from kpamctl.spec.model import TaskSpec
 from kpamctl.synth.camera import Camera, CameraOptions
 from kpamctl.synth.noise import DEFAULT_NOISE, NoiseModel
 from kpamctl.npz_io import write_npz_atomic
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 from kpamctl.synth.objects import procedural_object, user_object
 from kpamctl.synth.world import SynthView, scene_context, synth_view
 
@@ -115,6 +116,7 @@ def synth_frame(
     camera: CameraOptions | dict[str, Any] | None = None,
     noise_model: NoiseModel = DEFAULT_NOISE,
     mesh_scale: float | None = None,
+    world: str = DEFAULT_WORLD,
 ) -> SynthResult:
     """Render the spec's scene with an object of its category and write frame + truth.
 
@@ -122,6 +124,7 @@ def synth_frame(
     follow from it), or the user mesh ``mesh`` with optional ``keypoints_json`` (names of the
     spec's category, mesh frame); ``mesh_scale`` multiplies the mesh's and the keypoints' coordinates
     instead of detecting millimetre / centimetre files by size. ``camera`` overrides fields of the random camera draw.
+    ``world``: the synthetic world a procedural object comes from (:data:`kpamctl.synth.instance.WORLDS`).
     ``out_path`` must end in ``.npz``; it and its truth path are checked before any work
     (:func:`kpamctl.fileio.check_outputs`). Raises SpecError / InputError / GeometryError (exit code 3)
     for unusable inputs, among them a view in which the object has no visible pixel (nothing is
@@ -136,6 +139,7 @@ def synth_frame(
         raise InputError("keypoints_json is only used with mesh=…; procedural objects have their own keypoints")
     if mesh_scale is not None and mesh is None:
         raise InputError("mesh_scale is only used with mesh=…")
+    check_world(world)
     camera = CameraOptions.parse(camera)
     truth = truth_path_for(out)
     spec_file = None if isinstance(spec, TaskSpec) else spec
@@ -143,7 +147,7 @@ def synth_frame(
     ctx = scene_context(spec)
     category = ctx.spec.category
     obj = (user_object(mesh, category, int(seed), keypoints_json, scale=mesh_scale) if mesh is not None
-           else procedural_object(category, int(seed)))
+           else procedural_object(category, int(seed), world))
     view = synth_view(ctx, obj, int(seed), noise=noise, camera=camera, noise_model=noise_model)
     if view.visible_pixels == 0:
         raise InputError(f"{out}: the object is not visible in the rendered view (no object pixel with a depth return "

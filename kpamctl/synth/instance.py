@@ -75,7 +75,20 @@ def raycasting_scene_of(mesh: Mesh) -> Any:
     return scene
 
 
-Builder = Callable[[int], Instance]
+Builder = Callable[[int, str], Instance]
+#: The synthetic worlds a generator draws from: ``wide`` (the default: today's design families plus
+#: the wider ones real objects have, see docs/synthetic-world.md) and ``classic`` (the original,
+#: narrower generator, kept so figures stay comparable with those measured before the widening).
+WORLDS = ("wide", "classic")
+DEFAULT_WORLD = "wide"
+
+
+def check_world(world: str) -> str:
+    """``world`` if it names a synthetic world, else InputError naming the known ones."""
+    if world not in WORLDS:
+        raise InputError(f"unknown synthetic world {world!r}; known: {', '.join(WORLDS)}")
+    return world
+
 #: Procedural generators by category: module, the function making an instance from a seed and the
 #: one making the category's canonical template (mid-range parameters), imported on first use.
 GENERATORS: dict[str, tuple[str, str, str]] = {
@@ -85,8 +98,9 @@ GENERATORS: dict[str, tuple[str, str, str]] = {
 
 
 @lru_cache(maxsize=32)
-def make_instance(category: str, seed: int) -> Instance:
-    """The instance of ``category`` (``mug`` or ``shoe``) made from ``seed``.
+def make_instance(category: str, seed: int, world: str = DEFAULT_WORLD) -> Instance:
+    """The instance of ``category`` (``mug`` or ``shoe``) made from ``seed`` in ``world``
+    (:data:`WORLDS`).
 
     Instances are cached per process and shared: copy an array before modifying it.
     """
@@ -94,9 +108,10 @@ def make_instance(category: str, seed: int) -> Instance:
         raise InputError(f"no procedural generator for category {category!r}; known: {sorted(GENERATORS)}")
     if int(seed) < 0:
         raise InputError(f"seeds are non-negative integers, got {seed}")
+    check_world(world)
     module, name, _ = GENERATORS[category]
     builder: Builder = getattr(importlib.import_module(module), name)
-    return builder(int(seed))
+    return builder(int(seed), world)
 
 
 def make_template(category: str) -> Instance:

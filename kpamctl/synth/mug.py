@@ -26,6 +26,7 @@ import numpy as np
 
 from kpamctl.synth.instance import Instance
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, orient_like, resample_polyline, revolve, smoothstep, tube_faces
+from kpamctl.synth import mug_families as mf
 from kpamctl.synth import mug_shapes as ms
 from kpamctl.synth.mug_shapes import HOLE_ROWS, MugShape, WallProfile
 
@@ -154,21 +155,21 @@ def _sample_wide(seed: int, classic: MugParams) -> MugParams:
     """The wide world's parameters of ``seed``: a family and modifiers from their own stream;
     the classic family keeps ``classic``'s parameters."""
     rng = np.random.default_rng([int(seed), _SALT, 2])
-    family = ms.draw_family(rng)
+    family = mf.draw_family(rng)
     if family == "classic" and _handle_problem(replace(classic, shape=MugShape(family="classic"))):
-        family = ms.draw_family(rng, classic=False)  # the classic design does not fit the perception grid
+        family = mf.draw_family(rng, classic=False)  # the classic design does not fit the perception grid
     for _ in range(400):
         if family == "classic":
             p = replace(classic, shape=MugShape(family="classic"))
         else:
-            body, shape = ms.draw_body(rng, family)
-            handle, extra = ms.draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
+            body, shape = mf.draw_body(rng, family)
+            handle, extra = mf.draw_handle(rng, _wide_bounds(body, shape["flare_height"]), _WIDE.span)
             p = MugParams(**body, **handle, color=classic.color, shape=MugShape(**shape, **extra))
             if _body_problem(p) is not None or _handle_problem(p) is not None:
                 continue
         b = WallProfile(p)
         r_min = float(b.r_out(np.linspace(0, p.height, 64)).min())
-        surface = ms.draw_surface(rng, *b.skin_range(), r_min, p.wall, _band(p, b))
+        surface = mf.draw_surface(rng, *b.skin_range(), r_min, p.wall, _band(p, b))
         p = replace(p, shape=replace(p.shape, **surface))
         if _handle_problem(p) is None:
             return p

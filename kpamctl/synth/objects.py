@@ -26,7 +26,7 @@ from kpamctl.category import CATEGORIES
 from kpamctl.errors import GeometryError, InputError
 from kpamctl.fileio import read_json
 from kpamctl.limits import MAX_COORDINATE_M, MAX_SPEC_BYTES
-from kpamctl.synth.instance import make_instance
+from kpamctl.synth.instance import DEFAULT_WORLD, make_instance
 from kpamctl.synth.mesh_utils import Mesh
 from kpamctl.transforms import translation
 
@@ -51,11 +51,13 @@ class SynthObject:
     base_offset: np.ndarray
 
 
-def procedural_object(category: str, seed: int) -> SynthObject:
-    """The procedural instance of ``category`` made from ``seed``."""
-    inst = make_instance(category, seed)
+def procedural_object(category: str, seed: int, world: str = DEFAULT_WORLD) -> SynthObject:
+    """The procedural instance of ``category`` made from ``seed`` in the synthetic ``world``
+    (recorded in its ``params`` as ``world``)."""
+    inst = make_instance(category, seed, world)
+    params = {**inst.params, "world": world}
     return SynthObject(
-        category, inst.seed, inst.params, inst.mesh, inst.envelope, "capped", inst.keypoints, inst.color, np.eye(4)
+        category, inst.seed, params, inst.mesh, inst.envelope, "capped", inst.keypoints, inst.color, np.eye(4)
     )
 
 
