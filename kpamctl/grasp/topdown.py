@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from kpamctl.geometry.voxels import OccupancyGrid
+from kpamctl.grasp.wall import NOISE_MARGIN, WallSpan, measure_wall, ring_thickness, rim_points
 
 FINGER_THICKNESS = 0.02  # m, along the closing direction
 FINGER_WIDTH = 0.03  # m, across it
@@ -43,6 +44,9 @@ SQUEEZE_VOXELS = 1.0
 extent (rim and antipodal grasps alike): a pad commanded inside the surface stops on it, one
 commanded outside never touches it, and a voxel model's surface is up to about a voxel off the
 true one (half from voxelising, more from perception)."""
+DOUBT_WEIGHT = 2.0
+"""Score per metre of a wall's doubt (:class:`RimWall`): 5 mm of disagreement between the completed
+wall and the observed one costs as much as 20 mm more distance from the handle earns."""
 
 
 @dataclass(frozen=True)
@@ -56,23 +60,64 @@ class GraspCandidate:
 
 
 def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: float = 0.015,
-                   yaw_step_deg: float = 10.0, avoid: np.ndarray | None = None) -> list[GraspCandidate]:
+                   yaw_step_deg: float = 10.0, avoid: np.ndarray | None = None,
+                   observed: np.ndarray | None = None) -> list[GraspCandidate]:
     """Ranked top-down grasps on ``grid`` (world frame, z up). ``avoid``: a world point (e.g. a
     mug's handle keypoint) to keep the gripper away from; candidates far from it rank first.
+    ``observed``: the depth points the camera saw of the object (P×3, world, m), when known: the
+    wall the fingers open around is then also as thick as the sensor saw it (:func:`rim_wall`).
 
     Finger columns must be free of voxels with a pad around them: half a voxel diagonal, the
     pieces' possible inflation and FINGER_PAD; when no candidate passes, the pad shrinks step by
     step (the planner's clearance rows still keep the fingers off the object)."""
     vs = grid.voxel_size
     for voxels, extra in ((PIECE_INFLATION_VOXELS, FINGER_PAD), (PIECE_INFLATION_VOXELS, FINGER_PAD / 2), (0.5, 0.0), (0.0, 0.0)):
-        found = _topdown(grid, max_opening, depth, yaw_step_deg, avoid, vs * (0.71 + voxels) + extra)
+        found = _topdown(grid, max_opening, depth, yaw_step_deg, avoid, vs * (0.71 + voxels) + extra, observed)
         if found:
             return found
     return []
 
 
+@dataclass(frozen=True)
+class RimWall:
+    """The wall a rim grasp opens around along one closing direction: ``inner`` and ``outer``
+    (m along it from the vertical axis), and ``doubt`` (m): how far the completion and the
+    observation disagree there (0 when they agree; the ring's thickness where the camera saw
+    too little); grasps with less doubt rank first."""
+
+    inner: float
+    outer: float
+    doubt: float
+
+
+def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: float | None) -> RimWall:
+    """The wall (m from the axis) the fingers must clear: the completed grid's run from
+    ``grid_inner`` to ``grid_outer``, widened to the observed span ``seen`` (each end by
+    NOISE_MARGIN) and to at least the rim-wide observed thickness ``ring`` (m, plus NOISE_MARGIN
+    at both ends) inwards from the outer surface: the thicker of the plausible walls."""
+    inner, outer = grid_inner, grid_outer
+    if seen is not None:
+        outer = max(outer, seen.outer + NOISE_MARGIN)
+        inner = min(inner, seen.inner - NOISE_MARGIN)
+    if ring is not None:
+        inner = min(inner, outer - ring - 2 * NOISE_MARGIN)
+    if seen is None:
+        doubt = ring if ring is not None else 0.0
+    else:
+        doubt = max(abs(seen.outer - grid_outer), abs(seen.inner - grid_inner))
+    return RimWall(float(inner), float(outer), float(doubt))
+
+
+def rim_axis(centres: np.ndarray, top: float, depth: float) -> np.ndarray:
+    """The vertical axis (x, y; m) of a rim: the centroid of the occupied voxel centres (V×3, m)
+    within ``depth`` (m) of the ``top`` (m). The rim's ring is what the fingers grip; the centroid
+    of all the voxels leans towards the handle (on a perceived 12 mm-walled mug 6.7 mm off the
+    true axis, the rim's 1.2 mm; docs/grasping.md)."""
+    return centres[centres[:, 2] >= top - depth, :2].mean(axis=0)
+
+
 def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg: float,
-             avoid: np.ndarray | None, pad: float) -> list[GraspCandidate]:
+             avoid: np.ndarray | None, pad: float, observed: np.ndarray | None) -> list[GraspCandidate]:
     occ = grid.occupancy.astype(bool)
     vs = grid.voxel_size
     idx = np.argwhere(occ)
@@ -81,7 +126,9 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
     centres = grid.origin + (idx + 0.5) * vs
     top = centres[:, 2].max() + vs / 2
     slab = centres[centres[:, 2] >= top - depth]
-    axis_xy = centres[:, :2].mean(axis=0)
+    axis_xy = rim_axis(centres, top, depth)
+    rim = rim_points(observed, top) if observed is not None else np.zeros((0, 3))
+    ring = ring_thickness(rim, axis_xy) if len(rim) else None
     lean = wall_lean(grid, axis_xy, avoid)
     c_lean, s_lean = math.cos(lean), math.sin(lean)
     out: list[GraspCandidate] = []
@@ -97,12 +144,12 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         s = (band[:, :2] - axis_xy) @ d
         outer = s.max() + vs / 2
         run = s[s >= outer - 0.02]  # the outermost wall, at most 2 cm thick
-        inner = run.min() - vs / 2
-        width = outer - inner
+        wall = rim_wall(run.min() - vs / 2, outer, measure_wall(rim, axis_xy, float(yaw)) if len(rim) else None, ring)
+        width = wall.outer - wall.inner
         open_width = width + 2 * FINGER_CLEARANCE
         if open_width > max_opening:
             continue
-        centre_s = (outer + inner) / 2
+        centre_s = (wall.outer + wall.inner) / 2
         centre = np.array([*(axis_xy + centre_s * d), top - depth / 2 - 0.005])
         if not _fingers_free(centres, centre, d, open_width, low=centre[2] - FINGER_TIP_BELOW_EE - 0.005, pad=pad):
             continue
@@ -112,7 +159,7 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         T = np.eye(4)
         T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
         T[:3, 3] = centre
-        score = -abs(width - 0.01)
+        score = -abs(width - 0.01) - DOUBT_WEIGHT * wall.doubt
         if avoid is not None:
             score += 0.5 * float(np.linalg.norm(centre[:2] - avoid[:2]))
         closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)

@@ -44,6 +44,10 @@ class ObjectModel:
     shape_confidence: float | None = None
     """The probability the completion was cut at when above the network's own thresholds (the
     confident shape, :data:`CONFIDENT_CUTS`); None: the network's thresholds."""
+    observed_points: np.ndarray | None = None
+    """The object's depth points the camera saw (P×3, world, m) when it came from perception: rim
+    grasps open around the wall as thick as they show it (:mod:`kpamctl.grasp.wall`); None: not
+    observed (an object file)."""
 
 
 def check_object_for_task(obj: ObjectModel, task: "TaskSpec") -> None:
@@ -79,7 +83,8 @@ def from_perception(perception, confidence: float | None = None) -> ObjectModel:
     predicted walls as its occupancy (what the fingers meet), the predicted envelope as its
     envelope (what the scene meets). ``confidence`` (a probability, 0–1): cut both at least there
     instead of at the network's thresholds (the confident shape); recorded as ``shape_confidence``.
-    The keypoints and the mesh are the network's either way."""
+    The keypoints and the mesh are the network's either way; ``observed_points`` are the segmented
+    depth points (world)."""
     from kpamctl.errors import InputError
     from kpamctl.perception.resample import world_grid
 
@@ -103,4 +108,5 @@ def from_perception(perception, confidence: float | None = None) -> ObjectModel:
     return ObjectModel(perception.category, keypoints, exact_pieces(walls), kp_confidence, [], walls,
                        (perception.mesh_vertices, perception.mesh_triangles), str(perception.frame_path),
                        expected_error=errors, envelope=envelope, shape_confidence=confidence,
-                       sole_top_z=(perception.support_z + perception.sole_top) if np.isfinite(perception.sole_top) else None)
+                       sole_top_z=(perception.support_z + perception.sole_top) if np.isfinite(perception.sole_top) else None,
+                       observed_points=obs.to_world(obs.points_obs))

@@ -46,7 +46,8 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     category = CATEGORIES.get(obj.category)
     if approach == "top_down" and category is not None and category.rim_grasp:
         avoid = obj.keypoints.get(category.rim_avoid) if category.rim_avoid else None
-        rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=avoid)
+        rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=avoid,
+                             observed=obj.observed_points)
         if rim:
             return rim
     # across the body, not into cavities: the envelope (perception's, or the occupancy capped)
