@@ -27,11 +27,15 @@ SECTOR_HALF_ANGLE = math.radians(6.0)
 arc either side, so the wall's curvature adds under 0.2 mm to its radial extent)."""
 MIN_POINTS = 12
 """Observed points a sector needs for its measurement to count; fewer: unobserved there."""
-TRIM = 0.02
-"""Fraction of a sector's points left off at each end of the radial range (isolated noise)."""
+TRIM = 0.05
+"""Fraction of a sector's points left off at each end of the radial range: isolated noise, and most
+of the depth noise's spread (1.6 σ each end of a Gaussian)."""
+RING_QUANTILE = 1.0
+"""Which of the sectors' thicknesses is the rim's (:func:`ring_thickness`): high, since each sector
+under-reads the wall, but not the largest, which the noise of one sector decides."""
 NOISE_MARGIN = 0.002
 """m added to a measured wall on each side it was measured: about twice the depth noise's σ at the
-camera's 0.6–0.8 m (σ_z = 1.5e-3 · z² m: 0.5–1 mm) and the 0.4 mm of the trimmed ends."""
+camera's 0.6–0.8 m (σ_z = 1.5e-3 · z² m: 0.5–1 mm), of which the trimmed ends leave part."""
 MAX_WALL = 0.025
 """m: the thickest wall a sector's measurement may report (a mug's is at most about 15 mm); more is
 the interior's floor or the handle seen through the sector, not a wall."""
@@ -77,9 +81,9 @@ def measure_wall(rim: np.ndarray, axis_xy: np.ndarray, yaw: float,
 
 
 def ring_thickness(rim: np.ndarray, axis_xy: np.ndarray, step: float = math.radians(10.0)) -> float | None:
-    """m: the thickest wall measured in any well-observed sector around the rim (sectors every
-    ``step`` rad), the thickness a robust grasp allows for in every direction; None when no sector
-    has enough points."""
+    """m: the :data:`RING_QUANTILE` quantile of the walls measured in the well-observed sectors
+    around the rim (sectors every ``step`` rad), the thickness a robust grasp allows for in every
+    direction; None when no sector has enough points."""
     spans = [measure_wall(rim, axis_xy, yaw) for yaw in np.arange(0.0, 2 * math.pi, step)]
     seen = [s.thickness for s in spans if s is not None]
-    return max(seen) if seen else None
+    return float(np.quantile(seen, RING_QUANTILE)) if seen else None
