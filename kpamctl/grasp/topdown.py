@@ -1,7 +1,7 @@
 """Top-down rim grasps from an occupancy grid: fingers straddle a thin wall near the top.
 
 Horizontal slab: from ``depth`` below the object's top to its top. Around the rim's vertical
-axis (:func:`rim_axis`: the centroid of the slab's voxels), candidate closing directions are
+axis (given, e.g. a mug's ``top_center`` keypoint, else the centroid of the occupied columns), candidate closing directions are
 sampled at every ``yaw_step``; along each, the outermost material run in the slab is the wall to
 grip, widened to the wall the camera saw when the observed depth points are given
 (:func:`rim_wall`, :mod:`kpamctl.grasp.wall`). A candidate is kept when that wall is thinner than
@@ -63,9 +63,11 @@ class GraspCandidate:
 
 def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: float = 0.015,
                    yaw_step_deg: float = 10.0, avoid: np.ndarray | None = None,
-                   observed: np.ndarray | None = None) -> list[GraspCandidate]:
+                   observed: np.ndarray | None = None, axis: np.ndarray | None = None) -> list[GraspCandidate]:
     """Ranked top-down grasps on ``grid`` (world frame, z up). ``avoid``: a world point (e.g. a
     mug's handle keypoint) to keep the gripper away from; candidates far from it rank first.
+    ``axis``: a world point on the rim's vertical axis (e.g. a mug's ``top_center`` keypoint);
+    default: the centroid of the occupied voxels, which a handle pulls aside (docs/grasping.md).
     ``observed``: the depth points the camera saw of the object (P×3, world, m), when known: the
     wall the fingers open around is then also as thick as the sensor saw it (:func:`rim_wall`).
 
@@ -74,7 +76,7 @@ def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: flo
     step (the planner's clearance rows still keep the fingers off the object)."""
     vs = grid.voxel_size
     for voxels, extra in ((PIECE_INFLATION_VOXELS, FINGER_PAD), (PIECE_INFLATION_VOXELS, FINGER_PAD / 2), (0.5, 0.0), (0.0, 0.0)):
-        found = _topdown(grid, max_opening, depth, yaw_step_deg, avoid, vs * (0.71 + voxels) + extra, observed)
+        found = _topdown(grid, max_opening, depth, yaw_step_deg, avoid, vs * (0.71 + voxels) + extra, observed, axis)
         if found:
             return found
     return []
@@ -110,16 +112,9 @@ def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: 
     return RimWall(float(inner), float(outer), float(doubt))
 
 
-def rim_axis(centres: np.ndarray, top: float, depth: float) -> np.ndarray:
-    """The vertical axis (x, y; m) of a rim: the centroid of the occupied voxel centres (V×3, m)
-    within ``depth`` (m) of the ``top`` (m). The rim's ring is what the fingers grip; the centroid
-    of all the voxels leans towards the handle (on a perceived 12 mm-walled mug 6.7 mm off the
-    true axis, the rim's 1.2 mm; docs/grasping.md)."""
-    return centres[centres[:, 2] >= top - depth, :2].mean(axis=0)
-
-
 def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg: float,
-             avoid: np.ndarray | None, pad: float, observed: np.ndarray | None) -> list[GraspCandidate]:
+             avoid: np.ndarray | None, pad: float, observed: np.ndarray | None,
+             axis: np.ndarray | None) -> list[GraspCandidate]:
     occ = grid.occupancy.astype(bool)
     vs = grid.voxel_size
     idx = np.argwhere(occ)
@@ -128,7 +123,7 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
     centres = grid.origin + (idx + 0.5) * vs
     top = centres[:, 2].max() + vs / 2
     slab = centres[centres[:, 2] >= top - depth]
-    axis_xy = rim_axis(centres, top, depth)
+    axis_xy = centres[:, :2].mean(axis=0) if axis is None else np.asarray(axis, dtype=float)[:2]
     rim = rim_points(observed, top) if observed is not None else np.zeros((0, 3))
     ring = ring_thickness(rim, axis_xy) if len(rim) else None
     lean = wall_lean(grid, axis_xy, avoid)
