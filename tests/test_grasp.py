@@ -386,7 +386,8 @@ def test_the_planner_grasps_a_shoe_across_its_body_and_a_mug_by_its_rim():
         assert c is not None and c.lo <= -g.width / 2 + 0.002 and c.hi >= g.width / 2 - 0.002
     mug_task = load_task(REPO / "specs" / "mug_in_box.yaml")
     mug, _ = _synthetic("mug", 2_000_003)
-    rim = topdown_grasps(mug.occupancy, max_opening=robot.max_opening, avoid=mug.keypoints.get("handle_center"))
+    rim = topdown_grasps(mug.occupancy, max_opening=robot.max_opening, avoid=mug.keypoints.get("handle_center"),
+                         axis=mug.keypoints["top_center"])  # the planner turns rim grasps about the rim's axis keypoint
     got = grasp_candidates(mug, robot, mug_task, world_for(mug_task)[1])
     assert rim and [g.T_world_ee.tolist() for g in got] == [g.T_world_ee.tolist() for g in rim]
 

@@ -1,15 +1,15 @@
 """Top-down rim grasps from an occupancy grid: fingers straddle a thin wall near the top.
 
 Horizontal slab: from ``depth`` below the object's top to its top. Around the rim's vertical
-axis (given, e.g. a mug's ``top_center`` keypoint, else the centroid of the occupied columns), candidate closing directions are
-sampled at every ``yaw_step``; along each, the outermost material run in the slab is the wall to
-grip, widened to the wall the camera saw when the observed depth points are given
-(:func:`rim_wall`, :mod:`kpamctl.grasp.wall`). A candidate is kept when that wall is thinner than
-the gripper's stroke allows and both fingers' columns (from the slab bottom to above the top) are
-free of material. The closed width handed to the planner is the wall's extent less
-:data:`SQUEEZE_VOXELS` voxels per side. The tool frame: z
-down (approach), x along the closing direction (the WSG 50's fingers move along ee x), both tilted
-about the rim's tangent by the wall's lean (:func:`wall_lean`) so the flat pads lie along the wall.
+axis (given, e.g. a mug's ``top_center`` keypoint, else the centroid of the occupied columns),
+candidate closing directions are sampled at every ``yaw_step``; along each, the outermost material
+run in the slab is the wall to grip, widened to the wall the camera saw when the observed depth
+points are given (:func:`rim_wall`, :mod:`kpamctl.grasp.wall`). A candidate is kept when that wall
+is thinner than the gripper's stroke allows and both fingers' columns (from the slab bottom to
+above the top) are free of material. The closed width handed to the planner is the wall's extent
+less :data:`SQUEEZE_VOXELS` voxels per side. The tool frame: z down (approach), x along the
+closing direction (the WSG 50's fingers move along ee x), both tilted about the rim's tangent by
+the wall's lean (:func:`wall_lean`) so the flat pads lie along the wall.
 
 Why the tilt: parallel flat pads closing on a wall that leans (a mug wider at the top than at its
 base) touch it at the top on one side and lower down on the other; lifted, the mug turns in the
