@@ -30,9 +30,6 @@ MIN_POINTS = 12
 TRIM = 0.05
 """Fraction of a sector's points left off at each end of the radial range: isolated noise, and most
 of the depth noise's spread (1.6 σ each end of a Gaussian)."""
-RING_QUANTILE = 1.0
-"""Which of the sectors' thicknesses is the rim's (:func:`ring_thickness`): high, since each sector
-under-reads the wall, but not the largest, which the noise of one sector decides."""
 NOISE_MARGIN = 0.002
 """m added to a measured wall on each side it was measured: about twice the depth noise's σ at the
 camera's 0.6–0.8 m (σ_z = 1.5e-3 · z² m: 0.5–1 mm), of which the trimmed ends leave part."""
@@ -81,9 +78,9 @@ def measure_wall(rim: np.ndarray, axis_xy: np.ndarray, yaw: float,
 
 
 def ring_thickness(rim: np.ndarray, axis_xy: np.ndarray, step: float = math.radians(10.0)) -> float | None:
-    """m: the :data:`RING_QUANTILE` quantile of the walls measured in the well-observed sectors
-    around the rim (sectors every ``step`` rad), the thickness a robust grasp allows for in every
-    direction; None when no sector has enough points."""
+    """m: the thickest wall measured in any well-observed sector around the rim (sectors every
+    ``step`` rad; each under-reads the wall, seeing one of its faces), the thickness a robust grasp
+    allows for in every direction; None when no sector has enough points."""
     spans = [measure_wall(rim, axis_xy, yaw) for yaw in np.arange(0.0, 2 * math.pi, step)]
     seen = [s.thickness for s in spans if s is not None]
-    return float(np.quantile(seen, RING_QUANTILE)) if seen else None
+    return max(seen) if seen else None
