@@ -82,8 +82,9 @@ def _thin_cup(vs: float = 0.003, n: int = 40) -> OccupancyGrid:
 
 def test_an_observed_thick_wall_opens_the_fingers_or_leaves_no_rim_grasp():
     """With the camera showing a 12 mm wall where the grid has 6 mm, every rim grasp opens
-    6 mm + the noise margins wider; in a stroke too short for that, there is no rim grasp (the
-    planner then says 'no grasp candidate the gripper can open around'), not a crash."""
+    6 mm + the noise margins wider; in a stroke too short for that, there is no rim grasp, not a
+    crash (the planner then tries antipodal grasps and, when none fits either, stops in
+    pre-flight with the check 'grasp')."""
     cup = _thin_cup()
     seen = _ring_observation(0.030, 0.042, 0.09, 3000, seed=4)
     plain = topdown_grasps(cup, max_opening=0.11)
