@@ -36,6 +36,9 @@ class Category:
     grasp exists, else across the body (docs/grasping.md)."""
     rim_avoid: str | None = None
     """A keypoint rim grasps keep away from (a mug's handle), or None."""
+    rim_axis: str | None = None
+    """A keypoint on the axis rim grasps turn about (a mug's rim centre), or None: the completed
+    voxels' centroid then."""
 
 
 CATEGORIES: dict[str, Category] = {
@@ -54,6 +57,7 @@ CATEGORIES: dict[str, Category] = {
         # rim grasps measured on mugs (plan_bench mug_in_box 1.000)
         rim_grasp=True,
         rim_avoid="handle_center",
+        rim_axis="top_center",
     ),
     "shoe": Category(
         name="shoe",

@@ -24,11 +24,6 @@ from kpamctl.spec.model import TaskSpec
 
 RIM_GRASP_CATEGORIES = tuple(name for name, c in CATEGORIES.items() if c.rim_grasp)
 """Categories grasped by their rim when a rim grasp exists (``Category.rim_grasp``)."""
-RIM_AXIS_KEYPOINT = "top_center"
-"""The keypoint on a rim-grasped object's rim axis (the mug's "centre of the rim opening, on the
-body axis", kpamctl/category.py): the closing directions of rim grasps are taken about it. On 24
-rendered template mugs with walls of 4.5–15 mm the perceived keypoint lay 0.2–2.8 mm from the
-true axis, the completed voxels' centroid 1.2–6.9 mm (docs/grasping.md)."""
 
 
 def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None = None,
@@ -52,7 +47,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     if approach == "top_down" and category is not None and category.rim_grasp:
         avoid = obj.keypoints.get(category.rim_avoid) if category.rim_avoid else None
         rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=avoid,
-                             observed=obj.observed_points, axis=obj.keypoints.get(RIM_AXIS_KEYPOINT))
+                             observed=obj.observed_points, axis=obj.keypoints.get(category.rim_axis) if category.rim_axis else None)
         if rim:
             return rim
     # across the body, not into cavities: the envelope (perception's, or the occupancy capped)
