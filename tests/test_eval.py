@@ -124,7 +124,7 @@ def perception(tmp_path_factory):
     from kpamctl.perception.perceive import perceive
     from kpamctl.synth import synth_frame
 
-    res = synth_frame(SPEC, 2_000_010, tmp_path_factory.mktemp("frame") / "f.npz")
+    res = synth_frame(SPEC, 2_000_010, tmp_path_factory.mktemp("frame") / "f.npz", world="classic")
     return perceive(res.frame_path, "mug")
 
 

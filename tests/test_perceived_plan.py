@@ -18,13 +18,14 @@ SPEC = REPO / "specs" / "shoe_on_shelf.yaml"
 
 @pytest.fixture(scope="module")
 def wide_shoe(tmp_path_factory):
-    """Test seed 2000045: a shoe 88–95 mm across the heel, which the network's cut completes about
-    100 mm wide: no grasp leaves the fingers 5 mm of room a side in the 110 mm stroke."""
+    """Test seed 2000045 of the classic world: a shoe 88–95 mm across the heel, which the network's
+    cut completed about 100 mm wide: no grasp leaves the fingers 5 mm of room a side in the 110 mm
+    stroke."""
     from kpamctl.perception.perceive import perceive
     from kpamctl.synth import synth_frame
 
     task = load_task(SPEC)
-    res = synth_frame(SPEC, 2_000_045, tmp_path_factory.mktemp("wide") / "f.npz")
+    res = synth_frame(SPEC, 2_000_045, tmp_path_factory.mktemp("wide") / "f.npz", world="classic")
     return task, perceive(res.frame_path, "shoe", workspace=task.workspace)
 
 

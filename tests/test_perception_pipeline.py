@@ -52,7 +52,8 @@ def test_metadata_records_data_settings_and_validation(trained):
     root, kp, occ, _ = trained
     meta = read_metadata(root / "weights", "mug", "keypoints")
     assert meta["keypoint_names"] == ["bottom_center", "top_center", "handle_center"]
-    assert meta["data"]["train"] == {"dir": str(root / "train"), "split": "train", "samples": 4, "seed_min": 0, "seed_max": 3}
+    assert meta["data"]["train"] == {"dir": str(root / "train"), "split": "train", "world": "wide", "samples": 4,
+                                   "seed_min": 0, "seed_max": 3}
     assert meta["data"]["val"]["seed_min"] == 1_000_000 and meta["data"]["val"]["samples"] == 2
     assert meta["training"]["epochs_run"] == 3 and meta["training"]["seed"] == 0
     assert meta["model"]["config"]["widths"] == list(TINY) and meta["model"]["parameters"] == kp.parameters

@@ -130,10 +130,10 @@ def test_synthetic_frame_segmentation_with_and_without_mask(tmp_path):
 def test_inference_builds_the_training_input(tmp_path):
     """A dataset sample and a frame of the same seed give the same crop, frame O and (up to the
     sensor noise's realisation) the same grid: training and inference see the same input."""
-    seed = 1_000_000
-    synth_dataset("mug", "val", 1, tmp_path / "ds", workers=1, progress=False)
+    seed = 1_000_000  # the classic world's mug: the tolerance below was set on it
+    synth_dataset("mug", "val", 1, tmp_path / "ds", workers=1, progress=False, world="classic")
     train_obs = observation_from_sample(dict(np.load(sample_path(tmp_path / "ds", "val", seed))))
-    res = synth_frame("specs/mug_in_box.yaml", seed, tmp_path / "frame.npz")
+    res = synth_frame("specs/mug_in_box.yaml", seed, tmp_path / "frame.npz", world="classic")
     frame = load_frame(res.frame_path)
     seg = segment(frame)
     obs = observe("mug", seg.points_world, seg.mask, frame.depth, frame.K, frame.T_world_camera, seg.support_z)
