@@ -188,7 +188,8 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     with np.load(res.truth_path, allow_pickle=False) as f:  # judging only, after perception
         names = [str(s) for s in f["keypoint_names"]]
         kp_true = {n: np.asarray(f["keypoints"][i], float) for i, n in enumerate(names)}
-        family = str(json.loads(str(f["params"])).get("family", "")) if mesh is None else ""
+        # the classic world's instances record no family: they are all of the classic design
+        family = str(json.loads(str(f["params"])).get("family", "classic")) if mesh is None else ""
     kp_err = ({n: round(float(np.linalg.norm(perception.keypoints[i] - kp_true[n])) * 1000, 3)
                for i, n in enumerate(perception.keypoint_names)} if perception is not None else {})
     results: dict[str, TrialResult] = {g: r for g, r in done.items() if r is not None}
