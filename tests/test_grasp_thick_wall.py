@@ -68,7 +68,28 @@ def test_the_wall_opened_around_is_the_thicker_plausible_one():
     assert agree.doubt == pytest.approx(0.0)
     unseen = rim_wall(0.036, 0.042, None, 0.012)
     assert unseen.inner == pytest.approx(0.042 - 0.012 - 2 * NOISE_MARGIN) and unseen.doubt == pytest.approx(0.012)
-    assert rim_wall(0.036, 0.042, None, None) == type(wall)(0.036, 0.042, 0.0)  # nothing observed: the grid's
+    assert rim_wall(0.036, 0.042, None, None) == type(wall)(0.036, 0.042, 0.0, 0.036, 0.042)  # nothing observed: the grid's
+    # the pads close on the thinnest plausible wall: where the grid and the observation overlap
+    assert (wall.grip_inner, wall.grip_outer) == pytest.approx((0.036, 0.042))
+    assert (unseen.grip_inner, unseen.grip_outer) == pytest.approx((0.036, 0.042))
+
+
+def test_rim_grasps_close_on_the_thinnest_plausible_wall_and_open_around_the_thickest():
+    """A 12 mm observed rim over a 6 mm completed wall: the fingers open around the 12 mm (plus
+    margins and clearance) but are commanded closed inside the 6 mm that surely is material, so
+    they reach a true wall of either thickness."""
+    cup = _thin_cup()
+    plain = topdown_grasps(cup, max_opening=0.11)
+    thick = topdown_grasps(cup, max_opening=0.11, observed=_ring_observation(0.030, 0.042, 0.09, 3000, seed=4))
+    assert plain and thick
+    vs = cup.voxel_size
+    for g in thick:
+        # the closed pads lie inside the completed wall, 36-42 mm from the axis (grid voxels)
+        radial = float(np.hypot(g.T_world_ee[0, 3] - AXIS[0], g.T_world_ee[1, 3] - AXIS[1]))
+        lo, hi = radial - g.width / 2, radial + g.width / 2
+        assert 0.036 - vs / 2 - 1e-9 <= lo and hi <= 0.042 + vs / 2 + 1e-9, (lo, hi)
+        # the open fingers clear the 12 mm wall and its margins
+        assert radial - g.open_width / 2 <= 0.030 - 0.002 and radial + g.open_width / 2 >= 0.042 + 0.002
 
 
 def _thin_cup(vs: float = 0.003, n: int = 40) -> OccupancyGrid:

@@ -85,13 +85,17 @@ def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: flo
 @dataclass(frozen=True)
 class RimWall:
     """The wall a rim grasp opens around along one closing direction: ``inner`` and ``outer``
-    (m along it from the vertical axis), and ``doubt`` (m): how far the completion and the
-    observation disagree there (0 when they agree; the ring's thickness where the camera saw
-    too little); grasps with less doubt rank first."""
+    (m along it from the vertical axis), the thickest plausible wall; ``grip_inner`` and
+    ``grip_outer``, the thinnest (where material surely is: the closed pads are commanded inside
+    it, so they reach the true wall whichever of the plausible walls it is); and ``doubt`` (m):
+    how far the completion and the observation disagree there (0 when they agree; the ring's
+    thickness where the camera saw too little); grasps with less doubt rank first."""
 
     inner: float
     outer: float
     doubt: float
+    grip_inner: float
+    grip_outer: float
 
 
 def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: float | None) -> RimWall:
@@ -100,16 +104,18 @@ def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: 
     NOISE_MARGIN) and to at least the rim-wide observed thickness ``ring`` (m, plus NOISE_MARGIN
     at both ends) inwards from the outer surface: the thicker of the plausible walls."""
     inner, outer = grid_inner, grid_outer
+    grip_inner, grip_outer = grid_inner, grid_outer
     if seen is not None:
         outer = max(outer, seen.outer + NOISE_MARGIN)
         inner = min(inner, seen.inner - NOISE_MARGIN)
+        grip_inner, grip_outer = max(grid_inner, seen.inner), min(grid_outer, seen.outer)
     if ring is not None:
         inner = min(inner, outer - ring - 2 * NOISE_MARGIN)
     if seen is None:
         doubt = ring if ring is not None else 0.0
     else:
         doubt = max(abs(seen.outer - grid_outer), abs(seen.inner - grid_inner))
-    return RimWall(float(inner), float(outer), float(doubt))
+    return RimWall(float(inner), float(outer), float(doubt), float(grip_inner), float(grip_outer))
 
 
 def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg: float,
@@ -143,10 +149,15 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         run = s[s >= outer - 0.02]  # the outermost wall, at most 2 cm thick
         wall = rim_wall(run.min() - vs / 2, outer, measure_wall(rim, axis_xy, float(yaw)) if len(rim) else None, ring)
         width = wall.outer - wall.inner
-        open_width = width + 2 * FINGER_CLEARANCE
+        # the pads close on the thinnest plausible wall (commanded SQUEEZE_VOXELS inside it) and
+        # open around the thickest, both about one centre
+        squeeze = SQUEEZE_VOXELS * vs
+        grip_lo, grip_hi = wall.grip_inner + squeeze, wall.grip_outer - squeeze
+        centre_s = (grip_lo + grip_hi) / 2 if grip_hi > grip_lo else (wall.grip_inner + wall.grip_outer) / 2
+        closed = max(grip_hi - grip_lo, 0.0)
+        open_width = 2 * (max(centre_s - wall.inner, wall.outer - centre_s) + FINGER_CLEARANCE)
         if open_width > max_opening:
             continue
-        centre_s = (wall.outer + wall.inner) / 2
         centre = np.array([*(axis_xy + centre_s * d), top - depth / 2 - 0.005])
         if not _fingers_free(centres, centre, d, open_width, low=centre[2] - FINGER_TIP_BELOW_EE - 0.005, pad=pad):
             continue
@@ -159,7 +170,6 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         score = -abs(width - 0.01) - DOUBT_WEIGHT * wall.doubt
         if avoid is not None:
             score += 0.5 * float(np.linalg.norm(centre[:2] - avoid[:2]))
-        closed = max(width - 2 * SQUEEZE_VOXELS * vs, 0.0)
         out.append(GraspCandidate(T, float(closed), float(min(max_opening, open_width + 0.01)), score))
     return sorted(out, key=lambda g: -g.score)
 
