@@ -18,9 +18,8 @@ SPEC = REPO / "specs" / "shoe_on_shelf.yaml"
 
 @pytest.fixture(scope="module")
 def wide_shoe(tmp_path_factory):
-    """Test seed 2000045 of the classic world: a shoe 88–95 mm across the heel, which the network's
-    cut completed about 100 mm wide: no grasp leaves the fingers 5 mm of room a side in the 110 mm
-    stroke."""
+    """Test seed 2000045 of the classic world: a shoe 88–95 mm across the heel, close to what the
+    110 mm stroke can open around with 5 mm of room a side."""
     from kpamctl.perception.perceive import perceive
     from kpamctl.synth import synth_frame
 
@@ -96,14 +95,29 @@ def test_other_preflight_failures_are_not_retried(wide_shoe):
     assert plan_perceived(perception, lambda obj: plain).result is plain  # a plan on the network's cut is kept
 
 
-def test_the_wide_shoe_is_planned_on_its_confident_shape(wide_shoe):
+def _widened(perception, power: float = 0.4):
+    """``perception`` with its envelope probabilities raised to ``power`` (< 1: every uncertain
+    voxel more likely): the network's cut swells beyond what the stroke can open around, while the
+    confident cuts of the new probabilities keep about the original cut."""
+    import dataclasses
+
+    from kpamctl.perception.resample import world_grid
+
+    obs = perception.observation
+    prob = np.stack([perception.prob_obs[0] ** power, perception.prob_obs[1]])
+    occupancy, _ = world_grid(prob[0], obs.origin, obs.voxel_size, obs.T_world_obs, perception.thresholds["envelope"])
+    return dataclasses.replace(perception, prob_obs=prob, occupancy=occupancy)
+
+
+def test_a_shoe_cut_too_wide_for_the_stroke_is_planned_on_its_confident_shape(wide_shoe):
     from kpamctl.plan.planner import plan
 
     task, perception = wide_shoe
+    swollen = _widened(perception)
     with pytest.raises(PreflightError) as caught:
-        plan(task, from_perception(perception))
+        plan(task, from_perception(swollen))
     assert caught.value.check == "grasp"
-    kept = plan_perceived(perception, lambda obj: plan(task, obj))
+    kept = plan_perceived(swollen, lambda obj: plan(task, obj))
     assert kept.result.trajectory is not None and kept.obj.shape_confidence in CONFIDENT_CUTS
     assert any("confident shape" in n for n in kept.result.report.notes)
 
