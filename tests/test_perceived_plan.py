@@ -129,3 +129,14 @@ def test_bundles_keep_the_shape_confidence(wide_shoe):
     for level in (None, 0.7):
         back = object_from_npz(object_to_npz(from_perception(perception, confidence=level)))
         assert back.shape_confidence == level
+
+
+def test_bundles_keep_the_observed_points_the_rim_grasps_read(wide_shoe):
+    """A replay plans on the archived object: without the camera's points its rim grasps would open
+    around another wall than the recorded run's."""
+    from kpamctl.object_model import object_from_npz, object_to_npz
+
+    _, perception = wide_shoe
+    obj = from_perception(perception)
+    assert obj.observed_points is not None and len(obj.observed_points) > 100
+    assert np.array_equal(object_from_npz(object_to_npz(obj)).observed_points, obj.observed_points)

@@ -20,7 +20,7 @@ from kpamctl.object_model.model import ObjectModel
 _ARCHIVE_KEYS = ("category", "source", "keypoint_names", "keypoints", "confidence", "expected_error", "grasps",
                  "piece_counts", "piece_vertices", "piece_names", "shape_confidence", "sole_top_z",
                  "occupancy", "occupancy_origin", "occupancy_voxel_size", "envelope", "envelope_origin",
-                 "envelope_voxel_size", "mesh_vertices", "mesh_triangles")
+                 "envelope_voxel_size", "mesh_vertices", "mesh_triangles", "observed_points")
 """The arrays of :func:`object_to_npz`: every field of an ObjectModel the planner reads."""
 
 
@@ -49,6 +49,8 @@ def object_to_npz(obj: ObjectModel) -> bytes:
             arrays[f"{key}_voxel_size"] = np.array(grid.voxel_size)
     if obj.mesh is not None:
         arrays["mesh_vertices"], arrays["mesh_triangles"] = obj.mesh
+    if obj.observed_points is not None:
+        arrays["observed_points"] = np.asarray(obj.observed_points, dtype=float).reshape(-1, 3)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)
     return buf.getvalue()
@@ -107,7 +109,10 @@ def object_from_npz(data: bytes, display: str = "object.npz") -> ObjectModel:
         raise fail(("shape_confidence",), f"{scalars['shape_confidence']:g} is not a probability between 0 and 1")
     if scalars["sole_top_z"] is not None:
         _coordinates(fail, ("sole_top_z",), np.array([scalars["sole_top_z"]]))
+    observed = _coordinates(fail, ("observed_points",), _numbers(fail, ("observed_points",), a["observed_points"], (None, 3))) \
+        if "observed_points" in a else None
     return ObjectModel(category, keypoints, _archive_pieces(fail, a), {k: float(c) for k, c in zip(names, conf) if np.isfinite(c)},
                        _grasps(fail, ("grasps",), a["grasps"]), grids["occupancy"], _npz_mesh(fail, a),
                        _text(fail, ("source",), a["source"]), expected_error={k: float(e) for k, e in zip(names, err) if np.isfinite(e)},
-                       envelope=grids["envelope"], shape_confidence=scalars["shape_confidence"], sole_top_z=scalars["sole_top_z"])
+                       envelope=grids["envelope"], shape_confidence=scalars["shape_confidence"], sole_top_z=scalars["sole_top_z"],
+                       observed_points=observed)
