@@ -1,8 +1,10 @@
 """Planner alone on random synthetic instances: success rate and planning time.
 
-Usage: python benchmarks/plan_bench.py [--task mug_in_box] [--n 100] [--seed-offset 0]
+Usage: python benchmarks/plan_bench.py [--task mug_in_box] [--n 100] [--seed-offset 0] [--world classic]
 
-Each instance is a procedural object from the synthetic world's *test* seed range, placed on the
+Each instance is a procedural object from the synthetic world's *test* seed range (the *classic*
+world unless ``--world wide``: the planner's speed figures, docs/performance.md and issue #24's
+bars, are measured on that fixed reference set; the wide world's mugs are harder), placed on the
 table at a random position and yaw inside the spec's workspace. To isolate the planner, the object
 file is built from the synthetic ground truth (its solid occupancy at 32³ and its true keypoints) —
 the product path never does this; perception provides the object there.
@@ -37,16 +39,16 @@ from kpamctl.errors import PreflightError  # noqa: E402
 from kpamctl.plan.planner import PlanReport, PlanResult, plan  # noqa: E402
 from kpamctl.robot.model import load_robot  # noqa: E402
 from kpamctl.spec.validate import load_task  # noqa: E402
-from kpamctl.synth.instance import make_instance, solid_occupancy  # noqa: E402
+from kpamctl.synth.instance import WORLDS, make_instance, solid_occupancy  # noqa: E402
 from kpamctl.synth.splits import split_seeds  # noqa: E402
 from kpamctl.transforms import make_transform, rotation_rpy  # noqa: E402
 
 GRID = 32
 
 
-def truth_object(task, category: str, seed: int, rng: np.random.Generator) -> ObjectModel:
-    """An instance on the table in the workspace, as an object model built from ground truth."""
-    inst = make_instance(category, seed)
+def truth_object(task, category: str, seed: int, rng: np.random.Generator, world: str = "classic") -> ObjectModel:
+    """An instance of ``world`` on the table in the workspace, as an object model built from ground truth."""
+    inst = make_instance(category, seed, world)
     lo, hi = task.workspace
     margin = 0.02
     xy = rng.uniform(lo[:2] + margin, hi[:2] - margin)
@@ -69,6 +71,7 @@ def main() -> None:
     parser.add_argument("--task", default="mug_in_box")
     parser.add_argument("--n", type=int, default=100)
     parser.add_argument("--seed-offset", type=int, default=0)
+    parser.add_argument("--world", choices=WORLDS, default="classic")
     args = parser.parse_args()
 
     task = load_task(ROOT / "specs" / f"{args.task}.yaml")
@@ -78,7 +81,7 @@ def main() -> None:
     times, splits, ok = [], {}, 0
     worst_timing = 0.0  # worst velocity/acceleration ratio to its limit over every joint of every plan
     for i, seed in enumerate(split_seeds("test", args.n, args.seed_offset)):
-        obj = truth_object(task, task.category, seed, rng)
+        obj = truth_object(task, task.category, seed, rng, args.world)
         t = time.perf_counter()
         try:
             result = plan(task, obj)
