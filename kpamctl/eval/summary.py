@@ -47,23 +47,30 @@ def summarise(trials: list[TrialResult]) -> dict[str, Any]:
     return row
 
 
+def _group_row(mine: list[TrialResult]) -> dict[str, Any]:
+    """A group of trials' counts: trials, successes, physics successes (None without physics) and
+    the failures by outcome class (``{"grasp failure": 2, …}``)."""
+    failed = [t for t in mine if not t.success]
+    sims = [t.physics for t in mine if t.physics is not None]
+    return {
+        "trials": len(mine),
+        "successes": sum(t.success for t in mine),
+        "physics_successes": sum(bool(s.get("success")) for s in sims) if sims else None,
+        "failures": {o: sum(t.outcome == o for t in failed) for o in OUTCOMES if any(t.outcome == o for t in failed)},
+    }
+
+
 def summarise_meshes(trials: list[TrialResult]) -> dict[str, dict[str, Any]]:
-    """Per mesh (in the order first met): trials, successes, physics successes (None without
-    physics), the failure reasons by outcome class (``{"grasp failure": 2, …}``), the distinct
+    """Per mesh (in the order first met): :func:`_group_row`'s counts, the distinct failure
     reasons (at most 5, each cut to 200 characters), the mean keypoint error (mm) and the intake's
     repair report."""
     out: dict[str, dict[str, Any]] = {}
     for name in dict.fromkeys(t.mesh for t in trials):
         mine = [t for t in trials if t.mesh == name]
-        failed = [t for t in mine if not t.success]
-        sims = [t.physics for t in mine if t.physics is not None]
         errs = [v for t in mine for v in t.kp_err_mm.values()]
         out[name] = {
-            "trials": len(mine),
-            "successes": sum(t.success for t in mine),
-            "physics_successes": sum(bool(s.get("success")) for s in sims) if sims else None,
-            "failures": {o: sum(t.outcome == o for t in failed) for o in OUTCOMES if any(t.outcome == o for t in failed)},
-            "reasons": list(dict.fromkeys(t.reason[:200] for t in failed))[:5],
+            **_group_row(mine),
+            "reasons": list(dict.fromkeys(t.reason[:200] for t in mine if not t.success))[:5],
             "kp_mean_mm": float(np.mean(errs)) if errs else None,
             "repairs": next((t.repairs for t in mine if t.repairs), ""),
         }
@@ -71,26 +78,19 @@ def summarise_meshes(trials: list[TrialResult]) -> dict[str, dict[str, Any]]:
 
 
 def summarise_families(trials: list[TrialResult]) -> dict[str, dict[str, Any]]:
-    """Per design family of the instances (sorted by name; "" counts as ``unrecorded``): trials,
-    successes, physics successes (None without physics) and the failures by outcome class."""
-    out: dict[str, dict[str, Any]] = {}
-    for name in sorted({t.family for t in trials}):
-        mine = [t for t in trials if t.family == name]
-        sims = [t.physics for t in mine if t.physics is not None]
-        failed = [t for t in mine if not t.success]
-        out[name or "unrecorded"] = {
-            "trials": len(mine),
-            "successes": sum(t.success for t in mine),
-            "physics_successes": sum(bool(s.get("success")) for s in sims) if sims else None,
-            "failures": {o: sum(t.outcome == o for t in failed) for o in OUTCOMES if any(t.outcome == o for t in failed)},
-        }
-    return out
+    """Per design family of the instances (sorted by name; "" counts as ``unrecorded``):
+    :func:`_group_row`'s counts."""
+    return {name or "unrecorded": _group_row([t for t in trials if t.family == name])
+            for name in sorted({t.family for t in trials})}
 
 
-def family_table(rows: dict[str, dict[str, Any]], physics: bool) -> list[str]:
-    """The per-family section of results.md: one row per design family."""
-    head = ["family", "trials", "successes"] + (["physics successes"] if physics else []) + ["failures"]
-    lines = ["## Per design family", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+def _group_table(title: str, key: str, rows: dict[str, dict[str, Any]], physics: bool,
+                 extra: list[str], extra_cells) -> list[str]:
+    """A results.md section of one row per group (mesh, family): name, trials, successes, physics
+    successes with ``physics``, failures by class, then the ``extra`` columns that
+    ``extra_cells(row)`` fills."""
+    head = [key, "trials", "successes"] + (["physics successes"] if physics else []) + ["failures", *extra]
+    lines = [title, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, r in rows.items():
         n = r["trials"]
         cells = [name, str(n), f"{r['successes']} ({100 * r['successes'] / n:.0f}%)"]
@@ -98,8 +98,13 @@ def family_table(rows: dict[str, dict[str, Any]], physics: bool) -> list[str]:
             ph = r.get("physics_successes") or 0
             cells.append(f"{ph} ({100 * ph / n:.0f}%)")
         cells.append(", ".join(f"{o} {c}" for o, c in r["failures"].items()) or "none")
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(cells + extra_cells(r)) + " |")
     return lines
+
+
+def family_table(rows: dict[str, dict[str, Any]], physics: bool) -> list[str]:
+    """The per-family section of results.md: one row per design family."""
+    return _group_table("## Per design family", "family", rows, physics, [], lambda r: [])
 
 
 def disagreements(trials: list[TrialResult]) -> list[dict[str, Any]]:
@@ -194,19 +199,10 @@ def mesh_table(rows: dict[str, dict[str, Any]], physics: bool, geometry: str) ->
     """The per-mesh section of results.md: one row per mesh (trials, successes, physics successes
     with ``physics``, failures by class, the first MESH_TABLE_REASONS distinct reasons, mean
     keypoint error, repairs)."""
-    head = ["mesh", "trials", "successes"] + (["physics successes"] if physics else []) + [
-        "failures", "failure reasons", "keypoint error (mm, mean)", "intake repairs"]
-    lines = [f"## Per mesh — {geometry}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, r in rows.items():
-        n = r["trials"]
-        cells = [name, str(n), f"{r['successes']} ({100 * r['successes'] / n:.0f}%)"]
-        if physics:
-            ph = r.get("physics_successes") or 0
-            cells.append(f"{ph} ({100 * ph / n:.0f}%)")
-        fails = ", ".join(f"{o} {c}" for o, c in r["failures"].items()) or "none"
+    def cells(r: dict[str, Any]) -> list[str]:
         reasons = " / ".join(why[:100] for why in r["reasons"][:MESH_TABLE_REASONS]) or "–"
-        cells += [fails, reasons.replace("|", "/"),
-                  f"{r['kp_mean_mm']:.2f}" if r["kp_mean_mm"] is not None else "–",
-                  (r["repairs"] or "none").replace("|", "/")[:200]]
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+        return [reasons.replace("|", "/"), f"{r['kp_mean_mm']:.2f}" if r["kp_mean_mm"] is not None else "–",
+                (r["repairs"] or "none").replace("|", "/")[:200]]
+
+    return _group_table(f"## Per mesh — {geometry}", "mesh", rows, physics,
+                        ["failure reasons", "keypoint error (mm, mean)", "intake repairs"], cells)
