@@ -85,16 +85,24 @@ def test_mug_keypoints_where_their_names_say():
             assert hit[0] > wall.r_out(hit[2]) + clear
 
 
+def assert_shoe_keypoints_on_the_surface(inst, seed: int):
+    """The toe, heel and heel-top keypoints lie on the shoe's surface (0.1 mm), the tongue within
+    2 mm of it (the collar lip's rounding); returns the mesh's raycasting scene."""
+    kp = inst.keypoints
+    scene = raycasting_scene_of(inst.mesh)
+    q = o3d.core.Tensor(np.stack(list(kp.values())).astype(np.float32))
+    dist = dict(zip(kp, scene.compute_distance(q).numpy()))
+    for name in ("toe", "heel_bottom", "heel_top"):
+        assert dist[name] < 1e-4, (seed, name, dist[name])
+    assert dist["tongue"] < 2e-3, (seed, dist["tongue"])
+    return scene
+
+
 def test_shoe_keypoints_where_their_names_say():
     for seed in SEEDS:
         inst = make_instance("shoe", seed)
         v, kp, p = inst.mesh.vertices, inst.keypoints, inst.params
-        scene = raycasting_scene_of(inst.mesh)
-        q = o3d.core.Tensor(np.stack(list(kp.values())).astype(np.float32))
-        dist = dict(zip(kp, scene.compute_distance(q).numpy()))
-        for name in ("toe", "heel_bottom", "heel_top"):
-            assert dist[name] < 1e-4, (seed, name, dist[name])
-        assert dist["tongue"] < 2e-3, (seed, dist["tongue"])
+        scene = assert_shoe_keypoints_on_the_surface(inst, seed)
         toe, heel, heel_top, tongue = kp["toe"], kp["heel_bottom"], kp["heel_top"], kp["tongue"]
         assert toe[0] == pytest.approx(v[:, 0].max(), abs=1e-6)  # front-most
         assert toe[2] <= p["toe_spring"] + 1e-9  # the sole's bottom edge

@@ -12,10 +12,10 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from kpamctl.synth.instance import raycasting_scene_of
 from kpamctl.synth.mesh_utils import closed_manifold_problems, signed_volume
 from kpamctl.synth.shoe import make_shoe, sample_shoe_params
 from kpamctl.synth.shoe_shapes import FAMILIES, MODIFIERS
+from tests.test_synth_shapes import assert_shoe_keypoints_on_the_surface
 
 #: sha256 (first 32 hex digits) of the mesh bytes, the envelope bytes and the params JSON of the
 #: classic shoes, recorded before the wide world was added.
@@ -117,12 +117,7 @@ def test_wide_keypoints_where_their_names_say():
     for seed in WIDE_SEEDS:
         inst = wide(seed)
         v, kp, p = inst.mesh.vertices, inst.keypoints, inst.params
-        scene = raycasting_scene_of(inst.mesh)
-        q = o3d.core.Tensor(np.stack(list(kp.values())).astype(np.float32))
-        dist = dict(zip(kp, scene.compute_distance(q).numpy()))
-        for name in ("toe", "heel_bottom", "heel_top"):
-            assert dist[name] < 1e-4, (seed, name, dist[name])
-        assert dist["tongue"] < 2e-3, (seed, dist["tongue"])
+        scene = assert_shoe_keypoints_on_the_surface(inst, seed)
         toe, heel, heel_top, tongue = kp["toe"], kp["heel_bottom"], kp["heel_top"], kp["tongue"]
         assert toe[0] == pytest.approx(v[:, 0].max(), abs=1e-6) and toe[2] <= p["toe_spring"] + 1e-9, seed
         assert heel[0] == pytest.approx(v[:, 0].min(), abs=1e-6) and heel[1] == 0.0, seed
