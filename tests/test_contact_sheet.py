@@ -23,8 +23,9 @@ def test_each_tile_shows_its_instance_and_caption():
 
 
 def test_caption_names_the_family_and_true_modifiers():
-    params = {"family": "barrel", "handle_shape": "ring", "scan": True, "heel_tab": False}
-    assert caption(params, 12) == "12 barrel ring scan"
+    params = {"family": "barrel", "handle_shape": "ring", "thick_wall": True, "facets": 0}
+    assert caption(params, 12) == "12 barrel ring thick_wall"
+    assert caption({"family": "boot", "modifiers": ["rocker", "heel_tab"]}, 3) == "3 boot rocker heel_tab"
 
 
 def test_the_tile_camera_sees_the_whole_instance():

@@ -10,6 +10,7 @@ distance that fits the instance's largest extent, with the renderer of :mod:`kpa
 from __future__ import annotations
 
 import os
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,10 +20,12 @@ from kpamctl.synth.camera import Camera
 from kpamctl.synth.instance import DEFAULT_WORLD, make_instance
 from kpamctl.synth.render import Renderer, RenderObject
 
-#: Caption keys: instance parameters shown under a tile when present and true (or non-empty).
-CAPTION_KEYS = ("family", "handle_shape", "facets", "scan", "sole_style", "collar_style", "heel_tab")
-#: Pixel height of a caption line.
-CAPTION_PX = 14
+#: Caption keys: instance parameters shown under a tile when present and true (or non-empty): a
+#: mug's family, handle shape, facet count and thick-wall flag; a shoe's family and modifiers.
+CAPTION_KEYS = ("family", "handle_shape", "facets", "thick_wall", "modifiers")
+#: Pixel height of a tile's caption (two lines of PIL's default font) and that font's width per
+#: character, pixels: captions wrap at the tile's width.
+CAPTION_PX, CHAR_PX = 26, 6
 
 
 @dataclass(frozen=True)
@@ -39,9 +42,12 @@ def caption(params: dict, seed: int) -> str:
     parts = [str(seed)]
     for key in CAPTION_KEYS:
         value = params.get(key)
-        if value is None or value is False or value == "" or value == 0:
+        if value is None or value is False or value == "" or value == 0 or value == [] or value == ():
             continue
-        parts.append(str(value) if not isinstance(value, bool) else key)
+        if isinstance(value, (list, tuple)):
+            parts.extend(str(v) for v in value)
+        else:
+            parts.append(str(value) if not isinstance(value, bool) else key)
     return " ".join(parts)
 
 
@@ -83,7 +89,8 @@ def contact_sheet(category: str, seeds: list[int], *, world: str = DEFAULT_WORLD
         rgb, text = render_tile(category, seed, world, tile_px)
         x, y = (i % columns) * tile_px, (i // columns) * cell_h
         sheet.paste(Image.fromarray(rgb), (x, y))
-        draw.text((x + 3, y + tile_px + 1), text, fill=(0, 0, 0))
+        wrapped = "\n".join(textwrap.wrap(text, max(8, (tile_px - 4) // CHAR_PX))[:2])
+        draw.text((x + 3, y + tile_px + 1), wrapped, fill=(0, 0, 0), spacing=1)
         captions.append(text)
     return ContactSheet(np.asarray(sheet), list(seeds), captions)
 
