@@ -12,7 +12,7 @@ import argparse
 from collections import Counter
 
 from kpamctl.synth.contact_sheet import contact_sheet, write_contact_sheet
-from kpamctl.synth.instance import WORLDS, make_instance
+from kpamctl.synth.instance import WORLDS
 
 
 def main() -> None:
@@ -27,7 +27,7 @@ def main() -> None:
     seeds = list(range(args.n))
     sheet = contact_sheet(args.category, seeds, world=args.world, columns=args.columns, tile_px=args.tile)
     path = write_contact_sheet(args.output, sheet)
-    families = Counter(str(make_instance(args.category, s, args.world).params.get("family", "classic")) for s in seeds)
+    families = Counter(sheet.families)
     print(f"sheet={path} instances={len(seeds)} families=" + ",".join(f"{k}:{v}" for k, v in sorted(families.items())))
 
 

@@ -30,11 +30,13 @@ CAPTION_PX, CHAR_PX = 26, 6
 
 @dataclass(frozen=True)
 class ContactSheet:
-    """A rendered sheet: ``image`` uint8 H×W×3, the seeds in reading order and their captions."""
+    """A rendered sheet: ``image`` uint8 H×W×3, the seeds in reading order, their captions and
+    design families ("classic" where the generator records none)."""
 
     image: np.ndarray
     seeds: list[int]
     captions: list[str]
+    families: list[str]
 
 
 def caption(params: dict, seed: int) -> str:
@@ -66,12 +68,12 @@ def tile_camera(vertices: np.ndarray, size_px: int, elevation_deg: float = 25.0,
                   target=tuple(float(c) for c in centre))  # type: ignore[arg-type]
 
 
-def render_tile(category: str, seed: int, world: str, size_px: int) -> tuple[np.ndarray, str]:
-    """One instance rendered alone (RGB uint8, size_px²) and its caption."""
+def render_tile(category: str, seed: int, world: str, size_px: int) -> tuple[np.ndarray, dict]:
+    """One instance rendered alone (RGB uint8, size_px²) and its parameters."""
     inst = make_instance(category, seed, world)
     camera = tile_camera(inst.mesh.vertices, size_px)
     result = Renderer([RenderObject(inst.mesh, 1, inst.color)], nthreads=1).render(camera)
-    return result.rgb, caption(inst.params, seed)
+    return result.rgb, inst.params
 
 
 def contact_sheet(category: str, seeds: list[int], *, world: str = DEFAULT_WORLD, columns: int = 8,
@@ -84,15 +86,17 @@ def contact_sheet(category: str, seeds: list[int], *, world: str = DEFAULT_WORLD
     cell_h = tile_px + CAPTION_PX
     sheet = Image.new("RGB", (columns * tile_px, rows * cell_h), (255, 255, 255))
     draw = ImageDraw.Draw(sheet)
-    captions = []
+    captions, families = [], []
     for i, seed in enumerate(seeds):
-        rgb, text = render_tile(category, seed, world, tile_px)
+        rgb, params = render_tile(category, seed, world, tile_px)
+        text = caption(params, seed)
+        families.append(str(params.get("family", "classic")))
         x, y = (i % columns) * tile_px, (i // columns) * cell_h
         sheet.paste(Image.fromarray(rgb), (x, y))
         wrapped = "\n".join(textwrap.wrap(text, max(8, (tile_px - 4) // CHAR_PX))[:2])
         draw.text((x + 3, y + tile_px + 1), wrapped, fill=(0, 0, 0), spacing=1)
         captions.append(text)
-    return ContactSheet(np.asarray(sheet), list(seeds), captions)
+    return ContactSheet(np.asarray(sheet), list(seeds), captions, families)
 
 
 def write_contact_sheet(path: str | os.PathLike[str], sheet: ContactSheet) -> Path:
