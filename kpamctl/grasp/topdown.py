@@ -75,10 +75,18 @@ def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: flo
     pieces' possible inflation and FINGER_PAD; when no candidate passes, the pad shrinks step by
     step (the planner's clearance rows still keep the fingers off the object)."""
     vs = grid.voxel_size
+    idx = np.argwhere(grid.occupancy.astype(bool))
+    if len(idx) == 0:
+        return []
+    centres = grid.origin + (idx + 0.5) * vs
+    placed = _placed_grasps(grid, centres, max_opening, depth, yaw_step_deg, avoid, observed, axis)
     for voxels, extra in ((PIECE_INFLATION_VOXELS, FINGER_PAD), (PIECE_INFLATION_VOXELS, FINGER_PAD / 2), (0.5, 0.0), (0.0, 0.0)):
-        found = _topdown(grid, max_opening, depth, yaw_step_deg, avoid, vs * (0.71 + voxels) + extra, observed, axis)
+        pad = vs * (0.71 + voxels) + extra
+        found = [g for g, d, opening in placed
+                 if _fingers_free(centres, g.T_world_ee[:3, 3], d, opening, low=g.T_world_ee[2, 3] - FINGER_TIP_BELOW_EE - 0.005,
+                                  pad=pad)]
         if found:
-            return found
+            return sorted(found, key=lambda g: -g.score)
     return []
 
 
@@ -118,15 +126,13 @@ def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: 
     return RimWall(float(inner), float(outer), float(doubt), float(grip_inner), float(grip_outer))
 
 
-def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg: float,
-             avoid: np.ndarray | None, pad: float, observed: np.ndarray | None,
-             axis: np.ndarray | None) -> list[GraspCandidate]:
-    occ = grid.occupancy.astype(bool)
+def _placed_grasps(grid: OccupancyGrid, centres: np.ndarray, max_opening: float, depth: float, yaw_step_deg: float,
+                   avoid: np.ndarray | None, observed: np.ndarray | None,
+                   axis: np.ndarray | None) -> list[tuple[GraspCandidate, np.ndarray, float]]:
+    """Every yaw's rim grasp within the stroke, before the finger-room check: the candidate, its
+    closing direction (2,) and its open width (m) without the extra approach room. ``centres``:
+    the occupied voxels' centres (world, m)."""
     vs = grid.voxel_size
-    idx = np.argwhere(occ)
-    if len(idx) == 0:
-        return []
-    centres = grid.origin + (idx + 0.5) * vs
     top = centres[:, 2].max() + vs / 2
     slab = centres[centres[:, 2] >= top - depth]
     axis_xy = centres[:, :2].mean(axis=0) if axis is None else np.asarray(axis, dtype=float)[:2]
@@ -134,7 +140,7 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
     ring = ring_thickness(rim, axis_xy) if len(rim) else None
     lean = wall_lean(grid, axis_xy, avoid)
     c_lean, s_lean = math.cos(lean), math.sin(lean)
-    out: list[GraspCandidate] = []
+    out: list[tuple[GraspCandidate, np.ndarray, float]] = []
     for yaw in np.radians(np.arange(0.0, 360.0, yaw_step_deg)):
         d = np.array([np.cos(yaw), np.sin(yaw)])
         # material along the ray from the axis outward, within the slab and a finger-width band
@@ -159,8 +165,6 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         if open_width > max_opening:
             continue
         centre = np.array([*(axis_xy + centre_s * d), top - depth / 2 - 0.005])
-        if not _fingers_free(centres, centre, d, open_width, low=centre[2] - FINGER_TIP_BELOW_EE - 0.005, pad=pad):
-            continue
         radial = np.array([d[0], d[1], 0.0])
         x = c_lean * radial - s_lean * np.array([0.0, 0.0, 1.0])  # along the wall's normal
         z = -(s_lean * radial + c_lean * np.array([0.0, 0.0, 1.0]))  # down along the wall
@@ -170,8 +174,8 @@ def _topdown(grid: OccupancyGrid, max_opening: float, depth: float, yaw_step_deg
         score = -abs(width - 0.01) - DOUBT_WEIGHT * wall.doubt
         if avoid is not None:
             score += 0.5 * float(np.linalg.norm(centre[:2] - avoid[:2]))
-        out.append(GraspCandidate(T, float(closed), float(min(max_opening, open_width + 0.01)), score))
-    return sorted(out, key=lambda g: -g.score)
+        out.append((GraspCandidate(T, float(closed), float(min(max_opening, open_width + 0.01)), score), d, open_width))
+    return out
 
 
 def wall_lean(grid: OccupancyGrid, axis_xy: np.ndarray, avoid: np.ndarray | None = None) -> float:
