@@ -42,7 +42,6 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.geometry.meshing import sample_surface
@@ -50,6 +49,7 @@ from kpamctl.perception.metrics import CHAMFER_SAMPLES, chamfer_l1, error_stats,
 from kpamctl.perception.observation import voxel_centres
 from kpamctl.perception.progress import ProgressBar
 from kpamctl.synth import GRID_N
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 
 METHODS = ("kpam_sc", "observed_only", "template")
 

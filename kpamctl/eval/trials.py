@@ -44,12 +44,12 @@ import numpy as np
 
 from kpamctl.errors import InputError, KpamError
 from kpamctl.eval.mesh_set import MeshTrial
-from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 from kpamctl.fileio import read_json, write_atomic
 from kpamctl.eval.records import (GRASP_CHECKS, OUTCOMES, TRIAL_VERSION, UNUSABLE, EvalSummary,  # noqa: F401  (re-exported)
                                   TrialResult)
 from kpamctl.eval.summary import (GEOMETRY_LABEL, disagreements, markdown, mesh_table, summarise,  # noqa: F401
                                   summarise_families, summarise_meshes)
+from kpamctl.synth.instance import DEFAULT_WORLD, check_world
 
 # --- one trial -------------------------------------------------------------------------------
 
