@@ -157,3 +157,11 @@ def test_a_qp_backend_that_is_not_installed_is_a_clear_input_error(tmp_path, run
     if "osqp" in qpsolvers.available_solvers:
         pytest.skip("osqp is installed here")
     assert result.code == 3 and "qp.solver 'osqp' is not installed" in result.err
+
+
+def test_a_plan_stopped_by_its_time_limit_says_so():
+    task = load_task(SPEC)
+    profile = {**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": 1e-6}}
+    result = plan(dataclasses.replace(task, profile=profile), mug_object())
+    assert result.trajectory is None
+    assert "time limit" in result.report.message, result.report.message

@@ -212,7 +212,6 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         return PlanResult(None, report)
     for rank, (cand, room) in enumerate(grasps[:max_grasps]):
         if time.perf_counter() > deadline:
-            report.message = "time limit reached"
             break
         if not control.wants_grasp(rank):
             break
@@ -281,7 +280,8 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
             report.violated = [k for k, v in best_place.violations.items() if v > tol]
             report.failures = [f.to_dict() for f in place_failures(task, best_place.violations, tol, obj, hull, knot=layout.place)]
         report.message = (f"no place pose satisfies the spec for any of {report.grasps_tried} grasps tried"
-                          + (f"; violated: {', '.join(report.violated)}" if report.violated else ""))
+                          + (f"; violated: {', '.join(report.violated)}" if report.violated else "")
+                          + (f"; stopped at the {task.profile['sqp'].get('time_limit_s')} s time limit" if timed_out else ""))
         return PlanResult(None, report)
     result, problem = best_failure
     if save_qp is not None and result.last_qp is not None:
