@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy only where a function measures points: the CLI reads this table at start-up
+    import numpy as np
 
 from kpamctl.limits import OBJECT_SIZE_SLACK
 
@@ -83,6 +85,8 @@ CATEGORIES: dict[str, Category] = {
 def horizontal_extent(points: np.ndarray) -> float:
     """Largest horizontal dimension (m) of points (P×3, world, z up): the longer side of their
     minimum-area bounding rectangle in x–y, over 5° steps of orientation."""
+    import numpy as np
+
     xy = np.asarray(points, dtype=float)[:, :2]
     if len(xy) < 2:
         return 0.0
@@ -100,6 +104,8 @@ def horizontal_extent(points: np.ndarray) -> float:
 def object_size(points: np.ndarray) -> float:
     """Metres: the larger of an object's horizontal extent (:func:`horizontal_extent`) and its
     height, from points on it (P×3, world, z up)."""
+    import numpy as np
+
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     return max(horizontal_extent(pts), float(np.ptp(pts[:, 2]))) if len(pts) else 0.0
 

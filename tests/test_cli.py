@@ -81,3 +81,18 @@ def test_console_script_exit_codes(tmp_path):
     assert fail.returncode == 3
     assert fail.stderr.startswith(f"{bad}:2:1: error: $: YAML syntax error")
     assert "Traceback" not in fail.stderr
+
+
+def test_category_help_lists_the_category_table(run_cli):
+    from kpamctl.category import CATEGORIES
+
+    result = run_cli("train", "--help")
+    assert result.code == 0
+    text = " ".join(result.out.replace("│", " ").split())
+    assert f"Object category: {', '.join(sorted(CATEGORIES))}." in text
+
+
+def test_loading_the_command_line_imports_no_numerical_library():
+    code = "import sys, kpamctl.cli; print(sorted(m for m in ('numpy', 'torch', 'open3d', 'scipy') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO).stdout
+    assert out.strip() == "[]"

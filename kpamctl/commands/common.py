@@ -9,6 +9,8 @@ from enum import Enum
 
 import typer
 
+from kpamctl.category import CATEGORIES
+
 
 
 class OutputFormat(str, Enum):
@@ -64,6 +66,11 @@ def _camera_options(text: str | None) -> dict | None:
                 raise typer.BadParameter(f"{k}={out[k]}: not a whole number of pixels", param_hint="--camera")
             out[k] = int(out[k])
     return out
+
+
+#: ``--category``: one of the categories :data:`kpamctl.category.CATEGORIES` defines (the help
+#: lists them from that table, so a new category needs no CLI change).
+CategoryOption = Annotated[str, typer.Option("--category", help=f"Object category: {', '.join(sorted(CATEGORIES))}.")]
 
 
 #: ``--world``: the synthetic world procedural objects come from (:data:`kpamctl.synth.instance.WORLDS`).

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from kpamctl.commands.common import (ModelKind, OutputFormat, SchemaName, WorldOption, _camera_options, _finite,  # noqa: F401
+from kpamctl.commands.common import (CategoryOption, ModelKind, OutputFormat, SchemaName, WorldOption, _camera_options, _finite,  # noqa: F401
                                      _positive, _world_option)
 
 
@@ -35,7 +35,7 @@ def synth(
 
 
 def synth_dataset_cmd(
-    category: Annotated[str, typer.Option("--category", help="mug or shoe.")],
+    category: CategoryOption,
     split: Annotated[str, typer.Option("--split", help="train, val or test (disjoint seed ranges).")] = "train",
     n: Annotated[int, typer.Option("--n", min=1, help="Number of samples.")] = 100,
     output: Annotated[Path, typer.Option("-o", "--output", help="Dataset folder (resumable).")] = Path("dataset"),
@@ -59,7 +59,7 @@ def synth_dataset_cmd(
 
 def train(
     kind: Annotated[ModelKind, typer.Argument(help="Which network: keypoints or completion.")],
-    category: Annotated[str, typer.Option("--category", help="mug or shoe.")],
+    category: CategoryOption,
     data: Annotated[Path, typer.Option("--data", help="Training samples from `kpamctl synth-dataset --split train`.")],
     val: Annotated[Optional[Path], typer.Option("--val", help="Validation samples (`--split val`).")] = None,
     out: Annotated[Optional[Path], typer.Option("--out", help="Weights folder (default: the package's, shipped with kpamctl).")] = None,
@@ -86,7 +86,7 @@ def train(
 
 def perceive(
     frame: Annotated[Path, typer.Argument(help="frame.npz (never a .truth.npz).", show_default=False)],
-    category: Annotated[str, typer.Option("--category", help="mug or shoe.")],
+    category: CategoryOption,
     output: Annotated[Path, typer.Option("-o", "--output", help="object.npz to write (what `plan --object` reads).")] = Path("object.npz"),
     spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec whose workspace finds the object in frames without a mask.")] = None,
     weights: Annotated[Optional[Path], typer.Option("--weights", help="Weights folder (default: the package's).")] = None,
@@ -106,7 +106,7 @@ def perceive(
 
 
 def eval_perception_cmd(
-    category: Annotated[str, typer.Option("--category", help="mug or shoe.")],
+    category: CategoryOption,
     instances: Annotated[Optional[int], typer.Option("--instances", min=1, help="Held-out test instances (default 200).")] = None,
     meshes: Annotated[Optional[Path], typer.Option("--meshes", help="Instead of instances: a folder of real meshes, NAME.obj|ply|stl + NAME.keypoints.json each (see docs/real-meshes.md).")] = None,
     placements: Annotated[Optional[int], typer.Option("--placements", min=1, help="With --meshes: frames per mesh, each a different placement, camera and noise (default 5).")] = None,
