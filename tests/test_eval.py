@@ -146,3 +146,14 @@ def test_template_object_is_a_posed_template_near_the_observation(perception):
     centre = lambda g: g.centers(np.argwhere(g.occupancy)).mean(axis=0)  # noqa: E731
     assert np.linalg.norm(centre(obj.envelope) - centre(completed.envelope)) < 0.02
     assert obj.keypoints.keys() == completed.keypoints.keys()
+
+
+def test_the_oracle_plans_with_the_true_object_on_the_same_instance(tmp_path):
+    summary = run_eval(SPEC, 1, seed=3, out_dir=tmp_path, geometries=["completion", "oracle"], pages=False, progress=False)
+    perceived, oracle = summary.trials["completion"][0], summary.trials["oracle"][0]
+    assert oracle.seed == perceived.seed == 2_000_003
+    assert oracle.outcome == "success", oracle.reason  # the true mug in the box: the task is feasible
+    assert set(oracle.kp_err_mm) == set(perceived.kp_err_mm) and not any(oracle.kp_err_mm.values())
+    assert "oracle (the true object: an upper bound)" in (tmp_path / "results.md").read_text()
+    with pytest.raises(Exception, match="truth file"):
+        object_for(None, "oracle")

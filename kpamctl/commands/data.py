@@ -132,7 +132,7 @@ def eval_cmd(
     seed: Annotated[int, typer.Option("--seed", min=0, help="First seed, as an offset into the test range (deterministic by seed).")] = 0,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Worker processes.")] = 1,
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder for trials, trajectories, summary.json and results.md (resumable).")] = Path("eval"),
-    geometry: Annotated[Optional[list[str]], typer.Option("--geometry", help="completion (kPAM-SC), none (keypoints only, as kPAM) or template; repeat to compare on the same instances.")] = None,
+    geometry: Annotated[Optional[list[str]], typer.Option("--geometry", help="completion (kPAM-SC), none (keypoints only, as kPAM), template, or oracle (the true object: an upper bound that separates perception's failures from the task's); repeat to compare on the same instances.")] = None,
     physics: Annotated[bool, typer.Option("--physics", help="Also execute each plan in MuJoCo against the true mesh (the physics extra).")] = False,
     no_pages: Annotated[bool, typer.Option("--no-pages", help="Do not write viewer pages for failed trials.")] = False,
     world: WorldOption = None,

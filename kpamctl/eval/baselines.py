@@ -29,10 +29,14 @@ from kpamctl.geometry.convex import ConvexPiece
 from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
 from kpamctl.object_model import ObjectModel, from_perception
 
-GEOMETRIES = ("completion", "none", "template")
+GEOMETRIES = ("completion", "none", "template", "oracle")
+"""The ``--geometry`` choices, kPAM-SC's own first. ``oracle`` plans with the true object (its
+keypoints and mesh from the truth file): an upper bound that tells perception's failures from the
+task's and the planner's; only evaluation builds it (:func:`kpamctl.eval.trials.run_seed`), after
+the frame has been perceived, and nothing on the product's planning path reads a truth file."""
+ORACLE = "oracle"
 KEYPOINT_CUBE = 0.001
 """Edge (m) of the cube standing for each keypoint in the keypoints-only model: a point, for Coal."""
-"""The ``--geometry`` choices, kPAM-SC's own first."""
 
 
 def _keypoints(p) -> dict[str, np.ndarray]:
@@ -111,6 +115,8 @@ BUILDERS: dict[str, Callable[..., ObjectModel]] = {
 
 def object_for(perception, geometry: str) -> ObjectModel:
     """The object model of ``perception`` carrying ``geometry`` (one of :data:`GEOMETRIES`)."""
+    if geometry == ORACLE:
+        raise InputError("the oracle geometry is the true object: it comes from the truth file, not from perception")
     if geometry not in BUILDERS:
         raise InputError(f"unknown geometry '{geometry}'; choose from {', '.join(GEOMETRIES)}")
     return BUILDERS[geometry](perception)

@@ -127,7 +127,7 @@ def disagreements(trials: list[TrialResult]) -> list[dict[str, Any]]:
 
 
 GEOMETRY_LABEL = {"completion": "kPAM-SC (keypoints + shape completion)", "none": "kPAM (keypoints only)",
-                  "template": "template registration"}
+                  "template": "template registration", "oracle": "oracle (the true object: an upper bound)"}
 
 
 def markdown(summary: EvalSummary, spec_path: str, seed: int, workers: int) -> str:

@@ -3,8 +3,8 @@
 One trial per seed of the synthetic world's *test* range (``seed`` is the first offset into it):
 render the spec's scene with that seed's instance (frame + separate truth), perceive the frame (the
 networks only), plan once per requested geometry (``completion`` = kPAM-SC, and the baselines
-``none`` = kPAM's keypoints only and ``template`` = template registration; see
-:mod:`kpamctl.eval.baselines`), then judge each plan against the truth exactly as
+``none`` = kPAM's keypoints only, ``template`` = template registration, and ``oracle`` = the
+true object, an upper bound; see :mod:`kpamctl.eval.baselines`), then judge each plan against the truth exactly as
 ``kpamctl check --truth`` does. Outcomes, in the paper's classes:
 
 - ``success``: the plan exists, is clear of the true object and the scene at the spec's clearance,
@@ -148,7 +148,8 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
     """All requested geometries' trials on one seed of the synthetic ``world`` (those already on
     disk are reused); with ``mesh``, on that placement of a real mesh (``seed`` is then
     ``mesh.seed``)."""
-    from kpamctl.eval.baselines import object_for
+    from kpamctl.eval.baselines import ORACLE, object_for
+    from kpamctl.eval.truth import load_truth
     from kpamctl.perception.perceive import perceive
     from kpamctl.plan.perceived import plan_perceived
     from kpamctl.plan.planner import plan
@@ -194,7 +195,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
                for i, n in enumerate(perception.keypoint_names)} if perception is not None else {})
     results: dict[str, TrialResult] = {g: r for g, r in done.items() if r is not None}
     for g in todo:
-        trial = TrialResult(seed, g, "planning failure", kp_err_mm=kp_err, config=config,
+        trial = TrialResult(seed, g, "planning failure", kp_err_mm={n: 0.0 for n in kp_err} if g == ORACLE else kp_err, config=config,
                             times_s={"synth": round(synth_s, 4), "perceive": round(perceive_s, 4)}, family=family,
                             **mesh_fields)
         results[g] = trial
@@ -202,7 +203,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
             trial.reason = f"perception: {perceive_error}"
             continue
         try:
-            obj = object_for(perception, g)
+            obj = load_truth(res.truth_path) if g == ORACLE else object_for(perception, g)
         except KpamError as exc:
             trial.reason = f"object model: {exc}"
             continue
