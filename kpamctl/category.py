@@ -1,4 +1,13 @@
-"""Object categories kpamctl knows: their semantic keypoints (kPAM's sets) and what they mean."""
+"""Object categories kpamctl knows: one data record per category (:class:`Category`) — its semantic
+keypoints (kPAM's sets) and what they mean, plausible size and mass, perception's voxel size, the
+grasp strategy, the default scene spec and where its procedural generator lives — in the table
+:data:`CATEGORIES`, which everything else reads.
+
+A new category is a record, a generator and trained weights (docs/tutorial-add-a-category.md): add
+the record here, or ship it in your own package under the entry-point group ``kpamctl.categories``
+(``[project.entry-points."kpamctl.categories"] can = "mypkg.can:CATEGORY"``), or call
+:func:`register_category` from Python before using it.
+"""
 
 from __future__ import annotations
 
@@ -31,8 +40,8 @@ class Category:
     """Edge (m) of the voxels of perception's 32³ grid for this category (the grid spans 32 of
     them): what the networks are trained and run at."""
     default_spec: str = ""
-    """The task spec (a file of specs/) whose scene datasets and evaluations of this category render
-    by default."""
+    """The task spec whose scene datasets of this category render by default: a file name of
+    kpamctl's specs/, or a path (a category from another package names its own)."""
     rim_grasp: bool = False
     """Grasped by the rim from above (fingers straddling a wall near the top) when a top-down rim
     grasp exists, else across the body (docs/grasping.md)."""
@@ -41,6 +50,17 @@ class Category:
     rim_axis: str | None = None
     """A keypoint on the axis rim grasps turn about (a mug's rim centre), or None: the completed
     voxels' centroid then."""
+    generator: str = ""
+    """``module:function`` of the procedural generator: ``function(seed: int, world: str)`` returns
+    a :class:`kpamctl.synth.instance.Instance` of this category; "" for a category with none (its
+    objects then come only from meshes, ``--mesh``/``--meshes``)."""
+    template: str = ""
+    """``module:function`` returning the category's canonical template instance (no arguments; the
+    template-registration baseline's object), or ""."""
+    weights_dir: str = ""
+    """Folder of the category's trained weights (``<name>_keypoints.pt`` …, from ``kpamctl train``);
+    "" for the ones shipped in kpamctl (``kpamctl/perception/weights``). A category from another
+    package points at the weights it ships."""
 
 
 CATEGORIES: dict[str, Category] = {
@@ -60,6 +80,8 @@ CATEGORIES: dict[str, Category] = {
         rim_grasp=True,
         rim_avoid="handle_center",
         rim_axis="top_center",
+        generator="kpamctl.synth.mug:make_mug",
+        template="kpamctl.synth.mug:template_mug",
     ),
     "shoe": Category(
         name="shoe",
@@ -78,8 +100,71 @@ CATEGORIES: dict[str, Category] = {
         # no rim grasps: on a perceived shoe the rim grasps found (its collar) put a finger inside it
         # on a wall perception places a voxel off; antipodal grasps across the body instead
         rim_grasp=False,
+        generator="kpamctl.synth.shoe:make_shoe",
+        template="kpamctl.synth.shoe:template_shoe",
     ),
 }
+
+ENTRY_POINT_GROUP = "kpamctl.categories"
+"""The entry-point group through which installed packages add categories (each entry names a
+:class:`Category` object)."""
+PLUGIN_ERRORS: list[str] = []
+"""Why an entry point of :data:`ENTRY_POINT_GROUP` was not registered, one line each (the CLI
+prints them as warnings)."""
+
+
+def category_problems(category: Category) -> list[str]:
+    """What makes ``category`` unusable as a record (empty when nothing does)."""
+    out = []
+    if not (isinstance(category.name, str) and category.name.isidentifier()):
+        out.append(f"name {category.name!r} is not an identifier")
+    if not category.keypoints:
+        out.append("it names no keypoints")
+    lo, hi = category.extent_m
+    if not 0.0 <= lo < hi:
+        out.append(f"extent_m {category.extent_m} is not an increasing pair of non-negative sizes")
+    if not category.mass_kg > 0.0 or not category.voxel_size_m > 0.0:
+        out.append("mass_kg and voxel_size_m must be positive")
+    for field_name in ("rim_avoid", "rim_axis"):
+        ref = getattr(category, field_name)
+        if ref is not None and ref not in category.keypoints:
+            out.append(f"{field_name} {ref!r} is not one of its keypoints")
+    if category.sole_axis is not None and not set(category.sole_axis) <= set(category.keypoints):
+        out.append(f"sole_axis {category.sole_axis} names keypoints it does not have")
+    for field_name in ("generator", "template"):
+        ref = getattr(category, field_name)
+        if ref and ref.count(":") != 1:
+            out.append(f"{field_name} {ref!r} is not of the form module:function")
+    return out
+
+
+def register_category(category: Category, *, replace: bool = False) -> Category:
+    """Add ``category`` to :data:`CATEGORIES` (replacing one of the same name only with
+    ``replace``); ValueError naming what is wrong with the record. Register before starting worker
+    processes: they inherit the table."""
+    problems = category_problems(category)
+    if category.name in CATEGORIES and not replace:
+        problems.append(f"a category named {category.name!r} exists")
+    if problems:
+        raise ValueError(f"category {category.name!r}: " + "; ".join(problems))
+    CATEGORIES[category.name] = category
+    return category
+
+
+def _load_entry_points() -> None:
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            record = ep.load()
+            if not isinstance(record, Category):
+                raise ValueError(f"it names a {type(record).__name__}, not a kpamctl.category.Category")
+            register_category(record)
+        except Exception as exc:  # noqa: BLE001 - a broken plugin must not stop kpamctl: reported instead
+            PLUGIN_ERRORS.append(f"category entry point {ep.name!r} ({ep.value}) not registered: {exc}")
+
+
+_load_entry_points()
 
 
 def horizontal_extent(points: np.ndarray) -> float:

@@ -116,6 +116,10 @@ def _report(exc: KpamError) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code (usage errors: 2, via typer)."""
+    from kpamctl.category import PLUGIN_ERRORS
+
+    for line in PLUGIN_ERRORS:  # a broken category package is named, not silently missing
+        _echo(f"kpamctl: warning: {line}", err=True)
     try:
         app(args=argv, prog_name="kpamctl")  # standalone mode: always ends in SystemExit
         code: int | str | None = ExitCode.OK

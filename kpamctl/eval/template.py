@@ -33,7 +33,7 @@ MAX_OBSERVED = 800
 @lru_cache(maxsize=4)
 def template_instance(category: str) -> Instance:
     """The category's canonical template (mid-range parameters), object frame: its generator's
-    (:data:`kpamctl.synth.instance.GENERATORS`)."""
+    (``Category.template``)."""
     return make_template(category)
 
 

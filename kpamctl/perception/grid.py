@@ -9,6 +9,8 @@ its samples in these terms; nothing here depends on it.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
+
 import numpy as np
 
 from kpamctl.category import CATEGORIES
@@ -17,7 +19,23 @@ SAMPLE_FORMAT = "kpamctl-synth-sample-1"
 """Format tag of a training sample (``kpamctl synth-dataset``)."""
 GRID_N = 32
 """Voxels along each side of the grid."""
-VOXEL_SIZE = {name: c.voxel_size_m for name, c in CATEGORIES.items()}
+
+
+class _VoxelSizes(Mapping[str, float]):
+    """Category → ``Category.voxel_size_m``, read from :data:`kpamctl.category.CATEGORIES` on each
+    lookup (so a category registered later is in it)."""
+
+    def __getitem__(self, category: str) -> float:
+        return CATEGORIES[category].voxel_size_m
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(CATEGORIES)
+
+    def __len__(self) -> int:
+        return len(CATEGORIES)
+
+
+VOXEL_SIZE: Mapping[str, float] = _VoxelSizes()
 """Metres, by category (``Category.voxel_size_m``)."""
 MIN_POINTS = 20
 """Observed points needed to centre frame O on the object."""

@@ -24,10 +24,13 @@ WEIGHTS_FORMAT = "kpamctl-perception-weights-1"
 
 
 def weights_paths(weights_dir: str | os.PathLike[str] | None, category: str, kind: str) -> tuple[Path, Path]:
-    """(state_dict ``.pt``, metadata ``.json``) of ``category``/``kind`` in ``weights_dir`` (default: shipped)."""
+    """(state_dict ``.pt``, metadata ``.json``) of ``category``/``kind`` in ``weights_dir`` (default:
+    the category's own, ``Category.weights_dir``, else the shipped ones)."""
     if kind not in KINDS:
         raise InputError(f"unknown model kind {kind!r}; known: {', '.join(KINDS)}")
-    d = Path(weights_dir) if weights_dir is not None else PACKAGE_WEIGHTS
+    record = CATEGORIES.get(category)
+    own = record.weights_dir if record is not None else ""
+    d = Path(weights_dir) if weights_dir is not None else Path(own) if own else PACKAGE_WEIGHTS
     return d / f"{category}_{kind}.pt", d / f"{category}_{kind}.json"
 
 

@@ -22,14 +22,10 @@ from kpamctl.robot.model import RobotModel
 from kpamctl.spec.model import TaskSpec
 
 
-RIM_GRASP_CATEGORIES = tuple(name for name, c in CATEGORIES.items() if c.rim_grasp)
-"""Categories grasped by their rim when a rim grasp exists (``Category.rim_grasp``)."""
-
-
 def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None = None,
                      world: CollisionWorld | None = None) -> list[GraspCandidate]:
-    """Grasps from the object file if it has some; else, for a top-down approach to a
-    RIM_GRASP_CATEGORIES object, rim grasps on its occupancy; else (or when none is found)
+    """Grasps from the object file if it has some; else, for a top-down approach to an object
+    whose category is grasped by the rim (``Category.rim_grasp``), rim grasps on its occupancy; else (or when none is found)
     antipodal grasps across its envelope, honouring the spec's ``grasp.approach``, clear of the
     scene by the planning clearance and reachable from the start (docs/grasping.md)."""
     from kpamctl.grasp.antipodal import antipodal_grasps

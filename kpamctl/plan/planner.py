@@ -37,7 +37,7 @@ from kpamctl.robot.model import RobotModel, load_robot
 from kpamctl.spec.model import TaskSpec
 from kpamctl.terms import TERM_TYPES
 from kpamctl.plan.carry import CARRY_SAMPLES_PER_INTERVAL, CARRY_SLOWDOWNS, held_timing  # noqa: F401  (re-exported)
-from kpamctl.plan.grasp_choice import RIM_GRASP_CATEGORIES, grasp_candidates, rank_by_finger_room, reachable_grasp  # noqa: F401
+from kpamctl.plan.grasp_choice import grasp_candidates, rank_by_finger_room, reachable_grasp  # noqa: F401
 from kpamctl.plan.initial_path import TRANSFER_RISE, initial_path, rrt_path  # noqa: F401
 
 

@@ -55,7 +55,6 @@ from kpamctl.synth.objects import procedural_object
 from kpamctl.synth.splits import split_seeds
 from kpamctl.synth.world import SceneContext, SynthView, load_spec, scene_context, synth_view
 
-DEFAULT_SPECS = {name: c.default_spec for name, c in CATEGORIES.items() if c.default_spec}
 RENDER_MARGIN = 24  # pixels around the object's projected box that are rendered
 
 
@@ -63,9 +62,11 @@ def default_spec(category: str) -> Path:
     """The scene spec used for ``category`` when none is given (from the installed specs/)."""
     from kpamctl.resources import data_dir
 
-    if category not in DEFAULT_SPECS:
+    record = CATEGORIES.get(category)
+    if record is None or not record.default_spec:
         raise InputError(f"no default scene spec for category {category!r}; pass spec=…")
-    return data_dir("specs") / DEFAULT_SPECS[category]
+    spec = Path(record.default_spec)
+    return spec if spec.is_absolute() else data_dir("specs") / spec
 
 
 def _back_project(view: SynthView) -> tuple[np.ndarray, np.ndarray]:
@@ -250,8 +251,9 @@ def synth_dataset(
     text progress bar on ``stream`` (default stderr). ``world``: the synthetic world the objects
     come from (recorded in ``dataset.json``). Two runs must not share an ``out_dir`` at the same time.
     """
-    if category not in VOXEL_SIZE:
-        raise InputError(f"no procedural generator for category {category!r}; known: {sorted(VOXEL_SIZE)}")
+    if category not in CATEGORIES or not CATEGORIES[category].generator:
+        raise InputError(f"no procedural generator for category {category!r}; "
+                         f"known: {sorted(name for name, c in CATEGORIES.items() if c.generator)}")
     check_world(world)
     seeds = split_seeds(split, n, seed_offset)
     spec_path = Path(spec).resolve() if spec is not None else default_spec(category)

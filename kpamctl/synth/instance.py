@@ -89,38 +89,40 @@ def check_world(world: str) -> str:
         raise InputError(f"unknown synthetic world {world!r}; known: {', '.join(WORLDS)}")
     return world
 
-#: Procedural generators by category: module, the function making an instance from a seed and the
-#: one making the category's canonical template (mid-range parameters), imported on first use.
-GENERATORS: dict[str, tuple[str, str, str]] = {
-    "mug": ("kpamctl.synth.mug", "make_mug", "template_mug"),
-    "shoe": ("kpamctl.synth.shoe", "make_shoe", "template_shoe"),
-}
+def _entry(category: str, which: str) -> Callable[..., Instance]:
+    """The function a category's record names for ``which`` (``generator`` or ``template``),
+    imported on first use; InputError when the category is unknown or names none."""
+    record = CATEGORIES.get(category)
+    ref = getattr(record, which, "") if record is not None else ""
+    if not ref:
+        known = sorted(name for name, c in CATEGORIES.items() if getattr(c, which))
+        what = "procedural generator" if which == "generator" else "template"
+        raise InputError(f"no {what} for category {category!r}; known: {known}")
+    module, name = ref.split(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise InputError(f"category {category!r}: its {which} {ref!r} cannot be imported ({exc})") from None
 
 
 @lru_cache(maxsize=32)
 def make_instance(category: str, seed: int, world: str = DEFAULT_WORLD) -> Instance:
-    """The instance of ``category`` (``mug`` or ``shoe``) made from ``seed`` in ``world``
-    (:data:`WORLDS`).
+    """The instance of ``category`` made from ``seed`` in ``world`` (:data:`WORLDS`) by the
+    generator its record names (``Category.generator``).
 
     Instances are cached per process and shared: copy an array before modifying it.
     """
-    if category not in GENERATORS:
-        raise InputError(f"no procedural generator for category {category!r}; known: {sorted(GENERATORS)}")
+    builder: Builder = _entry(category, "generator")
     if int(seed) < 0:
         raise InputError(f"seeds are non-negative integers, got {seed}")
     check_world(world)
-    module, name, _ = GENERATORS[category]
-    builder: Builder = getattr(importlib.import_module(module), name)
     return builder(int(seed), world)
 
 
 def make_template(category: str) -> Instance:
     """The canonical template of ``category``: its generator's instance from the middle of every
     parameter range (the template-registration baseline's object)."""
-    if category not in GENERATORS:
-        raise InputError(f"no template for category {category!r}; known: {sorted(GENERATORS)}")
-    module, _, name = GENERATORS[category]
-    return getattr(importlib.import_module(module), name)()
+    return _entry(category, "template")()
 
 
 def grid_points(
