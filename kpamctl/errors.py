@@ -82,7 +82,7 @@ class PreflightError(PlanningFailed):
     """A pre-flight check proved the task infeasible before any optimisation (exit 4).
 
     ``check`` names the check (``start_limits``, ``start_collision``, ``reach``, ``container``, ``hold``,
-    ``grasp``), ``hint`` says what to change, ``term`` is the spec term it concerns (its label,
+    ``grasp``, ``path``), ``hint`` says what to change, ``term`` is the spec term it concerns (its label,
     e.g. ``containment $.place.constraints[2]``) or empty, ``details`` the measured numbers (SI units)."""
 
     def __init__(self, check: str, message: str, *, hint: str = "", term: str = "", details: dict | None = None):

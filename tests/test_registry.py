@@ -54,3 +54,13 @@ def test_scene_kinds_agree():
     assert kinds == set(_doc_sections("Scene objects"))
     for key, cls in SCENE_KINDS.items():
         assert cls.key == key
+
+
+def test_path_constraint_capability_agrees():
+    task = schema_document("task")["$defs"]
+    path = task["path_term"]
+    assert set(path["properties"]["type"]["enum"]) == {n for n, c in TERM_TYPES.items() if c.path_constraint}
+    branches = [b["if"]["properties"]["type"]["const"] for b in path["allOf"]]
+    assert sorted(branches) == sorted(path["properties"]["type"]["enum"])
+    for b in path["allOf"]:
+        assert b["then"]["$ref"] == f"terms/{b['if']['properties']['type']['const']}.schema.json#/$defs/constraint"

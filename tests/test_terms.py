@@ -27,6 +27,8 @@ TERMS = [
     ("constraint", {"type": "point_to_point", "keypoint": "bottom_center", "target": [0.5, 0.3, 0.02], "tolerance": [0.01, 0.02, 0.005]}),
     ("cost", {"type": "point_to_point", "keypoint": "handle_center", "target": "container.center", "offset": [0.02, 0, 0], "weight": 2.0}),
     ("constraint", {"type": "point_to_plane", "keypoint": "handle_center", "target": "container.center", "plane_normal": [0, 1, 0], "tolerance": 0.01}),
+    ("constraint", {"type": "point_to_plane", "keypoint": "bottom_center", "target": [0, 0, 0.15], "plane_normal": [0, 0, 1], "tolerance": 0.001, "side": "above"}),
+    ("constraint", {"type": "point_to_plane", "keypoint": "top_center", "target": [0, 0, 0.4], "plane_normal": [0, 0, 1], "tolerance": 0.001, "side": "below"}),
     ("cost", {"type": "point_to_plane", "keypoint": "top_center", "target": [0.5, 0.3, 0.1], "plane_normal": [1, 1, 0], "weight": 1.0}),
     ("constraint", {"type": "keypoint_axis_alignment", "from": "bottom_center", "to": "top_center", "target_axis": [0, 0, 1], "tolerance_deg": 5}),
     ("cost", {"type": "keypoint_axis_alignment", "from": "bottom_center", "to": "handle_center", "target_axis": [1, 0, 0], "weight": 3.0}),

@@ -23,6 +23,8 @@ def check_payload(report, task) -> dict[str, Any]:
         "pairs": [{"a": p.a, "b": p.b, "distance": p.distance, "required": p.required, "t": p.t} for p in report.pairs],
         "place": report.place, "grasp": report.grasp,
         "grasp_angle_deg": None if report.grasp_angle is None else math.degrees(report.grasp_angle),
+        "path": {label: {"worst": p.value, "unit": p.unit, "t": p.t, "holds": p.holds, "states": p.states}
+                 for label, p in report.path.items()},
     }
 
 
@@ -40,7 +42,13 @@ def check_lines(report, task, step: float, max_pairs: int = 15) -> list[Line]:
     if report.grasp_angle is not None:
         out.append(Line(f"  grasp contacts: {math.degrees(report.grasp_angle):.1f}° off antipodal on the true surface "
                         f"(friction cone {math.degrees(FRICTION_CONE):.1f}°)"))
+    for label, p in report.path.items():
+        worst = f"{p.value:.1f}°" if p.unit == "deg" else f"{p.value:+.4f} {p.unit}"
+        out.append(Line(f"  path {label}: {'holds' if p.holds else 'VIOLATED'} over {p.states} states of the carry "
+                        f"(worst {worst} at t={p.t:.2f} s)"))
     low = report.minimum
+    if not all(p.holds for p in report.path.values()):
+        out.append(Line("path constraints violated along the carry", err=True))
     if not report.grasp_ok:
         out.append(Line("the grasp does not close on the true object", err=True))
     if not all(report.place.values()):

@@ -45,6 +45,19 @@ class PairClearance:
 
 
 @dataclass
+class PathCheck:
+    """A path constraint (``transfer.constraints``) over the densely checked carry: its worst
+    value in the spec's units (degrees off the target axis, or metres from the plane along its
+    normal), where it occurred, and whether it held at every state."""
+
+    value: float
+    unit: str
+    t: float
+    holds: bool
+    states: int
+
+
+@dataclass
 class CheckReport:
     """Outcome of a dense check; with ground truth also the place constraints (label → holds) and
     the grasp (finger → distance to the true object when closed, m)."""
@@ -56,6 +69,8 @@ class CheckReport:
     grasp_angle: float | None = None
     """rad: with the true mesh, the worse pad contact's angle between its surface normal and the
     closing line (kpamctl.grasp.contact); it must be inside the friction cone."""
+    path: dict[str, PathCheck] = field(default_factory=dict)
+    """Each path constraint's label → its check along the carry (with keypoints to judge it by)."""
 
     @property
     def violations(self) -> list[PairClearance]:
@@ -72,7 +87,7 @@ class CheckReport:
 
     @property
     def ok(self) -> bool:
-        return not self.violations and all(self.place.values()) and self.grasp_ok
+        return not self.violations and all(self.place.values()) and self.grasp_ok and all(p.holds for p in self.path.values())
 
     @property
     def minimum(self) -> PairClearance | None:
@@ -141,10 +156,12 @@ def dense_check(
     step: float = DEFAULT_STEP,
     report_margin: float = 0.05,
     task: TaskSpec | None = None,
+    keypoints: dict[str, np.ndarray] | None = None,
 ) -> CheckReport:
     """Check ``traj`` densely; every pair closer than ``min_clearance + report_margin`` is reported
     with its minimum over the trajectory. With ``task``, pairs a clearance constraint names get that
-    constraint's clearance from the preplace knot on."""
+    constraint's clearance from the preplace knot on; with ``keypoints`` (object frame of the plan,
+    m) too, the task's path constraints are judged at every state of the carry."""
     states = densify(world, traj, object_bodies, step)
     near_place_from = next((k.t for k in traj.knots if k.phase == "preplace"), float("inf"))
     kin = world.robot.kinematics()
@@ -173,7 +190,35 @@ def dense_check(
             cur = best.get(key)
             if cur is None or row.distance - required < cur.distance - cur.required:
                 best[key] = PairClearance(row.a, row.b, row.distance, required, s.t)
-    return CheckReport(len(states), sorted(best.values(), key=lambda p: p.distance - p.required))
+    report = CheckReport(len(states), sorted(best.values(), key=lambda p: p.distance - p.required))
+    if task is not None and task.transfer and keypoints and traj.T_ee_object is not None:
+        report.path = path_checks(world, traj, states, task, keypoints)
+    return report
+
+
+def path_checks(world: CollisionWorld, traj: Trajectory, states: list[_State], task: TaskSpec,
+                keypoints: dict[str, np.ndarray]) -> dict[str, PathCheck]:
+    """Every path constraint of ``task`` at every held state of the carry (from the end of the lift
+    line to the start of the place line), judged as the spec states it for ``keypoints``."""
+    from kpamctl.plan.held import HeldKnot
+    from kpamctl.terms import TERM_TYPES
+
+    lifts = [k.t for k in traj.knots if k.phase == "lift"]
+    t0 = lifts[-1] if lifts else 0.0
+    t1 = next((k.t for k in traj.knots if k.phase == "preplace"), float("inf"))
+    carry = [s for s in states if s.held and t0 - 1e-9 <= s.t <= t1 + 1e-9]
+    terms = [TERM_TYPES[t.type](t, task) for t in task.transfer]
+    tol = float(task.profile["sqp"]["constraint_tolerance"])
+    kin = world.robot.kinematics()
+    worst: dict[str, tuple[float, float, str, float]] = {}  # label → (largest row, value, unit, t)
+    for s in carry:
+        kin.update(s.q, s.opening, jacobians=True)
+        knot = HeldKnot(kin, task, traj.T_ee_object, keypoints, np.zeros((0, 3)))
+        for term in terms:
+            row = float(term.evaluate(knot).values.max())  # ≤ 0 where it holds; the largest is the tightest
+            if term.label not in worst or row > worst[term.label][0]:
+                worst[term.label] = (row, *term.path_value(knot), s.t)
+    return {label: PathCheck(value, unit, t, row <= tol, len(carry)) for label, (row, value, unit, t) in worst.items()}
 
 
 def _placed_object_pose(world: CollisionWorld, traj: Trajectory) -> tuple[float, np.ndarray] | None:
@@ -221,7 +266,8 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
         from kpamctl.plan.embed import embedded_object
 
         bodies = tuple(bodies_from_pieces(embedded_object(traj.embedded["object"], traj_path).pieces, "object"))
-    report = dense_check(world, traj, spec.min_clearance, bodies, step, task=spec)
+    keypoints = truth.keypoints if truth is not None else traj.keypoints
+    report = dense_check(world, traj, spec.min_clearance, bodies, step, task=spec, keypoints=keypoints)
     if truth is not None:
         from kpamctl.eval.place_check import place_results
 

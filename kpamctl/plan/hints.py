@@ -258,6 +258,12 @@ def line_hint(problem: "TrajectoryProblem", kind: str, k: int) -> str:
     return f"the tool cannot back straight out of the release by {problem.retreat_dist} m: lower grasp.pregrasp_offset"
 
 
+def path_hint(problem: "TrajectoryProblem", label: str, k: int) -> str:
+    """What to change when a path constraint (``transfer.constraints``) cannot hold at knot ``k``."""
+    return (f"{label} cannot hold along the carry (knot {k}, {problem.layout.phases[k]}) with this grasp: loosen its "
+            "tolerance, or let the grasp keep it (a top-down grasp holds the object as it stood; grasp.approach)")
+
+
 def trajectory_failures(problem: "TrajectoryProblem", lin: "Linearization", tol: float, obj: ObjectModel | None = None) -> list[Failure]:
     """Every violated row group of the final linearisation ``lin`` of ``problem`` (a
     TrajectoryProblem updated to its final iterate), as failures with hints: spec terms at the
@@ -290,9 +296,12 @@ def trajectory_failures(problem: "TrajectoryProblem", lin: "Linearization", tol:
         if value > worst.get(key, (-1.0,))[0]:
             worst[key] = (float(value), k, k2, full)
     by_kind: dict[str, list[Failure]] = {}
+    path_labels = {term.label: term for term in problem.path_terms}
     for (kind, _), (value, k, k2, full) in sorted(worst.items(), key=lambda kv: -kv[1][0]):
         _, _, _, pair = _parse(full)
-        if pair is not None:
+        if kind in path_labels:
+            f = Failure(kind, value, path_labels[kind].violation_unit, path_hint(problem, kind, k), knot=k, phase=L.phases[k])
+        elif pair is not None:
             required = _required(problem, kind, k, k2, pair)
             distance = required - value
             f = Failure(kind, value, "m", clearance_hint(problem, kind, k, k2, pair, distance, required, cat), knot=k,

@@ -55,6 +55,11 @@ class Layout:
     def lift_line(self) -> range:
         return range(self.grasp_closed, self.lift + 1)
 
+    def transfer_knots(self) -> range:
+        """The knots of the carry where path constraints hold: from the end of the lift line to
+        the start of the place line."""
+        return range(self.lift, self.preplace + 1)
+
     def place_line(self) -> range:
         return range(self.preplace, self.place + 1)
 

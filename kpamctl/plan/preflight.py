@@ -26,6 +26,7 @@ import numpy as np
 from kpamctl.errors import PreflightError
 from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.object_model import ObjectModel
+from kpamctl.plan.carry_start import check_carry_start
 from kpamctl.robot.model import RobotModel
 from kpamctl.spec.model import TaskSpec, TermSpec
 from kpamctl.terms import TERM_TYPES
@@ -372,7 +373,7 @@ def check_reach(task: TaskSpec, robot: RobotModel, obj: ObjectModel, grasps: Seq
 
 def run_preflight(task: TaskSpec, obj: ObjectModel, robot: RobotModel, world: CollisionWorld, state: ObjectState,
                   grasps: Sequence, points: np.ndarray, buffer: float) -> Preflight:
-    """Every check in order (limits, start collision, grasps, container, reach); the task to plan
+    """Every check in order (limits, start collision, grasps, container, the carry's start, reach); the task to plan
     and the notes, or PreflightError. ``state``: the resting object as the planner sees it;
     ``points``: its hull vertices (world, m); ``buffer``: the planner's clearance buffer (m)."""
     checked = check_start_limits(task, robot)
@@ -380,5 +381,6 @@ def run_preflight(task: TaskSpec, obj: ObjectModel, robot: RobotModel, world: Co
     check_start_collision(task, robot, world, state, need=buffer)
     check_grasps(grasps, obj, robot)
     check_container(task, obj, points)
+    check_carry_start(task, obj, points, grasps)
     check_reach(task, robot, obj, grasps)
     return checked

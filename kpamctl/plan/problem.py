@@ -53,6 +53,11 @@ def planning_clearance(task: TaskSpec, a: str, b: str, near_place: bool) -> floa
     return need + (PAIR_CLEARANCE_BUFFER if own else CLEARANCE_BUFFER)
 
 
+PATH_BUFFER = 0.002
+"""Added to a path constraint's rows at the knots (metres for a plane bound, the sine and cosine
+rows of an alignment: about 0.1–0.5° at 5–45°), so that it still holds between the knots, which
+only the dense check sees."""
+
 MAX_JOINT_STEP = 0.4
 """Radians: the largest change of any joint between consecutive knots (a linear constraint of the
 problem; it keeps the swept hulls' rotation bulge small)."""
@@ -157,6 +162,8 @@ class TrajectoryProblem:
         self.q_start = np.asarray(task.start_q, dtype=float)
         self.terms: list[TermType] = [TERM_TYPES[t.type](t, task) for t in (*task.constraints, *task.costs)]
         self.aims: list[TermType] = aim_terms(task)
+        self.path_terms: list[TermType] = [TERM_TYPES[t.type](t, task) for t in task.transfer]
+        """Path constraints, rows at every knot of the carry (``Layout.transfer_knots``)."""
         self.openings = self._openings()
         self._kins = {k: robot.kinematics() for k in range(layout.n_knots)}
         self._kins[0].update(self.q_start, self.openings[0])
@@ -290,6 +297,12 @@ class TrajectoryProblem:
             rows = term.evaluate(place)
             res.add(rows.values, [(bP, rows.jac)], term.label)
         T_placed = place.T_world_object
+        # path constraints at every knot of the carry, tightened by PATH_BUFFER for between the knots
+        for k in L.transfer_knots() if self.path_terms else ():
+            held = HeldKnot(self._kins[k], self.task, self.grasp.T_ee_object, self.keypoints, self.hull)
+            for term in self.path_terms:
+                rows = term.evaluate(held)
+                ineq.add(rows.values + PATH_BUFFER, [(self.block[k], rows.jac)], f"{term.label}|knot {k}")
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
             kin = self._kins[k]

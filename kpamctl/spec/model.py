@@ -90,6 +90,9 @@ class TaskSpec:
     profile_name: str
     profile: dict[str, Any] = field(repr=False)
     description: str = ""
+    transfer: tuple[TermSpec, ...] = ()
+    """Path constraints (``transfer.constraints``): terms that hold at every state of the carry,
+    from the end of the lift line to the start of the place approach."""
     motion_pair_clearances: dict[frozenset, float] = field(default_factory=dict)
     """Per-pair clearances (m) from ``clearance.pairs``: ``{owners: δ}``, owners being 'object',
     'robot' or scene object names; they replace the global clearance for those pairs along the
@@ -191,5 +194,7 @@ def build_task(data: dict[str, Any], file: Path) -> TaskSpec:
         profile_name=profile_name,
         profile=load_profile(profile_path),
         description=data.get("description", ""),
+        transfer=tuple(TermSpec(t["type"], "constraint", t, format_path(("transfer", "constraints", i)))
+                       for i, t in enumerate(data.get("transfer", {}).get("constraints", []))),
         motion_pair_clearances={frozenset(p["between"]): float(p["min_distance"]) for p in data.get("clearance", {}).get("pairs", [])},
     )

@@ -182,15 +182,15 @@ def scene_context(data: dict) -> SpecContext:
 
 
 def _check_terms(data: dict, ctx: SpecContext) -> Iterator[_Issue]:
-    for role in ("constraints", "costs"):
-        terms = _get(data, "place", role)
+    for section, role in (("place", "constraints"), ("place", "costs"), ("transfer", "constraints")):
+        terms = _get(data, section, role)
         if not isinstance(terms, list):
             continue
         for i, term in enumerate(terms):
             if not isinstance(term, dict) or term.get("type") not in TERM_TYPES:
                 continue  # the schema pass reported it
             for problem in TERM_TYPES[term["type"]].check_spec(term, ctx):
-                yield _Issue(("place", role, i) + problem.where, problem.message)
+                yield _Issue((section, role, i) + problem.where, problem.message)
 
 
 def _check_clearance_pairs(data: dict, ctx: SpecContext) -> Iterator[_Issue]:

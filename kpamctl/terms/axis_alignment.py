@@ -12,6 +12,7 @@ from kpamctl.terms.keypoint_axis_alignment import angle_deg, axis_cost_at_tolera
 
 class AxisAlignment(TermType):
     type_name = "axis_alignment"
+    path_constraint = True
     direction_fields = ("axis", "target_axis")
     violation_unit = ""
     judged_at_rest = True
@@ -39,8 +40,11 @@ class AxisAlignment(TermType):
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
         import numpy as np
 
-        a, _ = knot.axis(self.axis, self.frame)
-        return angle_deg(a, self.target) <= float(self.params["tolerance_deg"]) + np.degrees(tol)
+        return self.path_value(knot)[0] <= float(self.params["tolerance_deg"]) + np.degrees(tol)
+
+    def path_value(self, knot: PlaceKnot) -> tuple[float, str]:
+        """The angle (deg) between the axis and its target."""
+        return angle_deg(knot.axis(self.axis, self.frame)[0], self.target), "deg"
 
     def evaluate(self, knot: PlaceKnot) -> Rows:
         a, Ja = knot.axis(self.axis, self.frame)

@@ -239,6 +239,10 @@ class TermType:
     reads_distances: ClassVar[bool] = False
     """Whether the term's rows come from the knot's scene distances (``PlaceKnot.distances``), so
     that a knot without a scene (the keypoint step's) cannot judge it."""
+    path_constraint: ClassVar[bool] = False
+    """Whether the term may be a path constraint (the spec's ``transfer.constraints``), holding at
+    every state of the carry rather than at the place: a statement about the held object's pose
+    alone (an orientation, a side of a plane). Clearance along the motion is ``clearance.pairs``."""
 
     @classmethod
     def check_spec(cls, term: dict[str, Any], ctx: SpecContext) -> Iterator[Problem]:
@@ -342,6 +346,11 @@ class TermType:
         """Whether the term, as the spec states it, holds at the knot (constraints only). The
         optimiser may enforce a conservative form; this judges the spec's own."""
         return self.violation(self.evaluate(knot)) <= tol
+
+    def path_value(self, knot: PlaceKnot) -> tuple[float, str]:
+        """For a path constraint: the quantity it bounds at ``knot`` in the spec's own units
+        (value, unit), which ``kpamctl check`` reports at its worst along the carry."""
+        return self.violation(self.evaluate(knot)), self.violation_unit
 
     def violation(self, rows: Rows) -> float:
         """How far a constraint is from holding (0 when it holds); for a cost, its value."""

@@ -58,6 +58,7 @@ def angle_deg(a: np.ndarray, t: np.ndarray) -> float:
 
 class KeypointAxisAlignment(TermType):
     type_name = "keypoint_axis_alignment"
+    path_constraint = True
     keypoint_fields = ("from", "to")
     direction_fields = ("target_axis",)
     violation_unit = ""
@@ -90,8 +91,12 @@ class KeypointAxisAlignment(TermType):
         return axis_hint(self, ctx)
 
     def satisfied(self, knot: PlaceKnot, tol: float = 1e-6) -> bool:
+        return self.path_value(knot)[0] <= float(self.params["tolerance_deg"]) + np.degrees(tol)
+
+    def path_value(self, knot: PlaceKnot) -> tuple[float, str]:
+        """The angle (deg) between the keypoint axis and its target."""
         a = knot.keypoint(self.params["to"])[0] - knot.keypoint(self.params["from"])[0]
-        return angle_deg(a, self.target) <= float(self.params["tolerance_deg"]) + np.degrees(tol)
+        return angle_deg(a, self.target), "deg"
 
     def evaluate(self, knot: PlaceKnot) -> Rows:
         p0, J0 = knot.keypoint(self.params["from"])
