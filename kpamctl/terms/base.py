@@ -22,22 +22,29 @@ if TYPE_CHECKING:
 
 class TermSource(Protocol):
     """What a term is built from: one entry of a spec's ``place`` (``kpamctl.spec.model.TermSpec``).
-    Terms sit below the spec package (which validates with them), so they name only what they read."""
+    Terms sit below the spec package (which validates with them), so they name only what they read.
+    Read-only members, so that frozen dataclasses (``TermSpec``) satisfy it."""
 
-    type: str
-    role: str
-    """``constraint`` or ``cost``."""
-    where: str
-    """Its path in the spec, e.g. ``$.place.constraints[2]``."""
-    params: dict[str, Any]
+    @property
+    def type(self) -> str: ...
+    @property
+    def role(self) -> str:
+        """``constraint`` or ``cost``."""
+    @property
+    def where(self) -> str:
+        """Its path in the spec, e.g. ``$.place.constraints[2]``."""
+    @property
+    def params(self) -> dict[str, Any]: ...
 
 
 class TaskContext(Protocol):
     """What a term reads of its task (``kpamctl.spec.model.TaskSpec``): the scene objects by name
     (each with ``anchor``/``face``/``T_world_object``), the solver profile, and target points."""
 
-    scene: dict[str, Any]
-    profile: dict[str, Any]
+    @property
+    def scene(self) -> dict[str, Any]: ...
+    @property
+    def profile(self) -> dict[str, Any]: ...
 
     def resolve_point(self, target: Any, offset: Any = None) -> np.ndarray:
         """World position (m) of an anchor 'OBJECT.ANCHOR' or a world point, with ``offset``."""
@@ -181,10 +188,13 @@ class PlaceKnot(Protocol):
     ``T_world_ee(q) · T_ee_object · p`` now.
     """
 
-    nq: int
-    task: TaskContext
-    hull: np.ndarray
-    """Vertices (m × 3, object frame) of the convex hull of the object's geometry."""
+    @property
+    def nq(self) -> int: ...
+    @property
+    def task(self) -> TaskContext: ...
+    @property
+    def hull(self) -> np.ndarray:
+        """Vertices (m × 3, object frame) of the convex hull of the object's geometry."""
 
     def keypoint(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """World position (3,) and Jacobian (3 × nq) of a keypoint."""
