@@ -73,7 +73,7 @@ class PlaceProblem:
                 g_j.append(rows.jac)
                 labels += [term.label] * len(rows.values)
         for row in knot.distances():
-            g_v.append([planning_clearance(self.task, row.a, row.b, True) - row.distance])
+            g_v.append(np.array([planning_clearance(self.task, row.a, row.b, True) - row.distance]))
             g_j.append(-row.jac[None])
             labels.append("clearance")
         n = self.n
@@ -119,7 +119,7 @@ def place_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], T_world_grasp:
             anchor_kp, target = at.keypoint, at.target
             break
     if target is None:
-        refs = [t.params.get(f) for t in task.constraints for f in ("target", "plane") if isinstance(t.params.get(f), str)]
+        refs = [r for t in task.constraints for f in ("target", "plane") if isinstance(r := t.params.get(f), str)]
         containers = [c for t in task.constraints if (c := TERM_TYPES[t.type].container(t.params)) is not None]
         if containers:
             target = task.scene[containers[0]].anchor("center")[:3, 3]
@@ -129,6 +129,7 @@ def place_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], T_world_grasp:
             target = np.mean(list(keypoints.values()), axis=0)
         pivot = np.mean(list(keypoints.values()), axis=0)
     else:
+        assert anchor_kp is not None  # found together with the target
         pivot = keypoints[anchor_kp]
     seeds = []
     for yaw in np.linspace(0, 2 * np.pi, n_yaws, endpoint=False):
@@ -233,7 +234,8 @@ def refined_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], hull: np.nda
     that hold)."""
     raw = place_seeds(task, keypoints, T_world_grasp, n_yaws)
     T_inv = np.linalg.inv(T_world_grasp)
-    good, rest = [], []
+    good: list[np.ndarray] = []
+    rest: list[np.ndarray] = []
     for T in raw:
         X, ok = keypoint_step(task, T @ T_inv, keypoints, hull, T_world_grasp[:3, :3])
         T_ref = X @ T_world_grasp
@@ -263,7 +265,7 @@ def solve_place(task: TaskSpec, robot: RobotModel, world: CollisionWorld, T_worl
     reach = MAX_JOINT_STEP * (layout.preplace - layout.lift)
     best: PlaceSolution | None = None
     tried = 0
-    starts = []
+    starts: list[tuple[bool, bool, bool, int, np.ndarray]] = []
     for seed in refined_seeds(task, keypoints, hull, T_world_grasp):
         ik = solve_ik(robot, seed.T_world_ee, q_ref, max_iterations=100)
         too_far = grasp_ik.success and float(np.abs(ik.q - grasp_ik.q).max()) > reach
@@ -280,5 +282,6 @@ def solve_place(task: TaskSpec, robot: RobotModel, world: CollisionWorld, T_worl
             best = PlaceSolution(res.x, res, tried, problem.violations(res.x))
         if res.feasible:
             break
+    assert best is not None  # place_seeds gives n_yaws seeds and max_seeds is at least 1
     best.seeds_tried = tried
     return best

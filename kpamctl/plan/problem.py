@@ -282,13 +282,13 @@ class TrajectoryProblem:
         bP = self.block[L.place]
         self.term_rows: list[tuple[TermType, Any]] = []
         for term in self.terms:
-            rows = term.evaluate(place)
-            self.term_rows.append((term, rows))
-            target = res if rows.kind == "cost" else ineq
-            target.add(rows.values, [(bP, rows.jac)], term.label)
+            lin = term.evaluate(place)
+            self.term_rows.append((term, lin))
+            target = res if lin.kind == "cost" else ineq
+            target.add(lin.values, [(bP, lin.jac)], term.label)
         for term in self.aims:  # towards the middle of each tolerance (plan/aim.py)
-            rows = term.evaluate(place)
-            res.add(rows.values, [(bP, rows.jac)], term.label)
+            lin = term.evaluate(place)
+            res.add(lin.values, [(bP, lin.jac)], term.label)
         T_placed = place.T_world_object
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
@@ -341,19 +341,19 @@ class TrajectoryProblem:
                     obj = self.state()
                 relaxed = (L.pregrasp <= a and b <= L.grasp) or (L.release <= a and b <= L.retreat)
                 leaving_support = a == L.grasp_closed  # the held object starts on its support
-                rows = self.world.query_swept(self._kins[a], self._kins[b], obj, margin=self.margin)
-                if not rows:
+                swept_rows = self.world.query_swept(self._kins[a], self._kins[b], obj, margin=self.margin)
+                if not swept_rows:
                     continue
                 near_place = a >= L.preplace
                 need = np.array([
                     LEAVING_SUPPORT_MIN if leaving_support and r.a.startswith("object/")
                     else self.hand_object_min if relaxed and r.a in hand and r.b.startswith("object/")
                     else planning_clearance(self.task, r.a, r.b, near_place)
-                    for r in rows
+                    for r in swept_rows
                 ])
-                blocks = [(self.block.get(a) if a != 0 else None, -np.array([r.jac0 for r in rows])),
-                          (self.block[b], -np.array([r.jac1 for r in rows]))]
-                ineq.add(need - np.array([r.distance for r in rows]), blocks, [f"swept clearance|knots {a}-{b}: {r.a} vs {r.b}" for r in rows])
+                blocks = [(self.block.get(a) if a != 0 else None, -np.array([r.jac0 for r in swept_rows])),
+                          (self.block[b], -np.array([r.jac1 for r in swept_rows]))]
+                ineq.add(need - np.array([r.distance for r in swept_rows]), blocks, [f"swept clearance|knots {a}-{b}: {r.a} vs {r.b}" for r in swept_rows])
         r, R = res.matrix(self.n)
         g, G = ineq.matrix(self.n)
         h, E = eq.matrix(self.n)
