@@ -26,6 +26,7 @@ import numpy as np
 
 from kpamctl.errors import InputError
 from kpamctl.geometry.convex import ConvexPiece
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.geometry.voxels import OccupancyGrid, exact_pieces
 from kpamctl.object_model import ObjectModel, from_perception
 
@@ -90,8 +91,8 @@ def template_object(p, seed: int = 0) -> ObjectModel:
         T = fit.T_obs_template
         V = (np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
         scene = o3d.t.geometry.RaycastingScene()
-        scene.add_triangles(o3d.core.Tensor(V), o3d.core.Tensor(np.asarray(mesh.triangles, np.uint32)))
-        return (scene.compute_occupancy(o3d.core.Tensor(centres)).numpy() > 0.5).reshape((n,) * 3)
+        scene.add_triangles(o3d_tensor(V), o3d_tensor(np.asarray(mesh.triangles, np.uint32)))
+        return (scene.compute_occupancy(o3d_tensor(centres)).numpy() > 0.5).reshape((n,) * 3)
 
     walls, envelope = _world_grid(p, inside(inst.mesh)), _world_grid(p, inside(inst.envelope))
     if not envelope.occupancy.any():

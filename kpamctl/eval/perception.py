@@ -45,6 +45,7 @@ import numpy as np
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.geometry.meshing import sample_surface
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.perception.metrics import CHAMFER_SAMPLES, chamfer_l1, error_stats, iou
 from kpamctl.perception.observation import voxel_centres
 from kpamctl.perception.progress import ProgressBar
@@ -59,8 +60,8 @@ def _inside(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray) -> 
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
-    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
+    scene.add_triangles(o3d_tensor(vertices.astype(np.float32)), o3d_tensor(triangles.astype(np.uint32)))
+    return scene.compute_occupancy(o3d_tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
 
 
 def _surface(vertices: np.ndarray, triangles: np.ndarray, seed: int) -> np.ndarray:

@@ -52,6 +52,7 @@ from kpamctl.geometry.mesh_read import MESH_SUFFIXES, PLY_HEADER_BYTES, _read  #
 from kpamctl.geometry.mesh_solid import (  # noqa: F401  (the remesh constants re-exported)
     REMESH_MIN_THICKNESS, REMESH_RAY_VOTES, REMESH_SIMPLIFY_FRACTION, _check_solid, _manifold, _remesh, _unite,
 )
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 
 DEBRIS_AREA_FRACTION = 0.01
 """A component with less surface area than this fraction of the largest component's is debris and
@@ -318,8 +319,8 @@ def _close_and_orient(part, hole_radius_m: float):
         trimesh.repair.fill_holes(part)
     if _boundary_loops(part.faces):
         tm = o3d.t.geometry.TriangleMesh()
-        tm.vertex.positions = o3d.core.Tensor(np.asarray(part.vertices, dtype=np.float64))
-        tm.triangle.indices = o3d.core.Tensor(np.asarray(part.faces, dtype=np.int64))
+        tm.vertex.positions = o3d_tensor(np.asarray(part.vertices, dtype=np.float64))
+        tm.triangle.indices = o3d_tensor(np.asarray(part.faces, dtype=np.int64))
         filled = tm.fill_holes(hole_radius_m)
         v = filled.vertex.positions.numpy().astype(np.float64)
         f = filled.triangle.indices.numpy().astype(np.int64)
@@ -351,9 +352,9 @@ def _distance_to(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) ->
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
-                        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))
-    return scene.compute_distance(o3d.core.Tensor(np.asarray(points, dtype=np.float32))).numpy().astype(np.float64)
+    scene.add_triangles(o3d_tensor(np.asarray(vertices, dtype=np.float32)),
+                        o3d_tensor(np.asarray(faces, dtype=np.uint32)))
+    return scene.compute_distance(o3d_tensor(np.asarray(points, dtype=np.float32))).numpy().astype(np.float64)
 
 
 def _with(report: IntakeReport, **changes) -> IntakeReport:

@@ -31,6 +31,7 @@ import numpy as np
 from kpamctl.errors import GeometryError
 from kpamctl.geometry.convex import ConvexPiece
 from kpamctl.geometry.mesh_intake import IntakeReport, intake_mesh
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.geometry.voxels import (
     DEFAULT_MAX_INFLATION_VOXELS,
     DEFAULT_MAX_PIECES,
@@ -105,10 +106,10 @@ def voxelize_mesh(mesh: TriangleMesh, resolution: int = 32) -> OccupancyGrid:
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
-        o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-        o3d.core.Tensor(mesh.triangles.astype(np.uint32)),
+        o3d_tensor(mesh.vertices.astype(np.float32)),
+        o3d_tensor(mesh.triangles.astype(np.uint32)),
     )
-    query = o3d.core.Tensor(centres.astype(np.float32))
+    query = o3d_tensor(centres.astype(np.float32))
     inside = scene.compute_occupancy(query).numpy() > 0.5
     # float32 queries: widen the surface band by a hair so rounding never drops a voxel.
     near = scene.compute_distance(query).numpy() <= h * (np.sqrt(3.0) / 2.0) * (1 + 1e-5)

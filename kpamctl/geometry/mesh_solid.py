@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from kpamctl.errors import GeometryError
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 
 REMESH_SIMPLIFY_FRACTION = 0.1
 """A remeshed surface is simplified (manifold3d, manifoldness kept) where that moves it by less
@@ -77,9 +78,9 @@ def _remesh(p: Path, mesh, pitch: float, solids: list | None = None) -> tuple[np
     axes = [lo[i] + np.arange(shape[i]) * pitch for i in range(3)]
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    sdf = -scene.compute_signed_distance(o3d.core.Tensor(nodes.astype(np.float32)),
+    scene.add_triangles(o3d_tensor(mesh.vertices.astype(np.float32)),
+                        o3d_tensor(mesh.faces.astype(np.uint32)))
+    sdf = -scene.compute_signed_distance(o3d_tensor(nodes.astype(np.float32)),
                                          nsamples=REMESH_RAY_VOTES).numpy().astype(np.float64)
     # Ray votes are fooled near open sheets (half the rays from a point beside a sheet cross it):
     # a point the votes call inside stays inside only where the generalised winding number, which
@@ -93,9 +94,9 @@ def _remesh(p: Path, mesh, pitch: float, solids: list | None = None) -> tuple[np
     # modelled) fools the ray votes there: the closed parts' own insides are kept (a union).
     for part in solids or []:
         own = o3d.t.geometry.RaycastingScene()
-        own.add_triangles(o3d.core.Tensor(np.asarray(part.vertices, dtype=np.float32)),
-                          o3d.core.Tensor(np.asarray(part.faces, dtype=np.uint32)))
-        sdf = np.maximum(sdf, -own.compute_signed_distance(o3d.core.Tensor(nodes.astype(np.float32))).numpy())
+        own.add_triangles(o3d_tensor(np.asarray(part.vertices, dtype=np.float32)),
+                          o3d_tensor(np.asarray(part.faces, dtype=np.uint32)))
+        sdf = np.maximum(sdf, -own.compute_signed_distance(o3d_tensor(nodes.astype(np.float32))).numpy())
     if not (sdf > 0).any():
         raise GeometryError(f"{p}: cannot be made a solid: the surface encloses no volume "
                             "(an open sheet or loose triangles?)")

@@ -26,6 +26,7 @@ import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, transform_points
 
 
@@ -69,8 +70,8 @@ def raycasting_scene_of(mesh: Mesh) -> Any:
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
-        o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
+        o3d_tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+        o3d_tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
     )
     return scene
 
@@ -149,8 +150,6 @@ def _occupancy(
     supersample: int,
     nthreads: int,
 ) -> np.ndarray:
-    import open3d as o3d
-
     shape = (n, n, n) if isinstance(n, (int, np.integer)) else tuple(int(v) for v in n)
     origin = np.asarray(origin, dtype=np.float64)
     T = np.eye(4) if T_object_grid is None else np.asarray(T_object_grid, dtype=np.float64)
@@ -165,7 +164,7 @@ def _occupancy(
         return occ
     pts = transform_points(T, grid_points(origin + lo * voxel_size, voxel_size, sub, supersample))
     scene = instance.raycasting_scene(which)
-    inside = scene.compute_occupancy(o3d.core.Tensor(pts.astype(np.float32)), nthreads=nthreads).numpy() > 0.5
+    inside = scene.compute_occupancy(o3d_tensor(pts.astype(np.float32)), nthreads=nthreads).numpy() > 0.5
     frac = inside.reshape(-1, supersample**3).mean(axis=1)
     occ[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = (frac >= 0.5).reshape(sub)
     return occ

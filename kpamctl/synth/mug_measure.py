@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kpamctl.errors import GeometryError
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 
 PITCH_M = 0.0005
 """Metres: the sampling grid of both slices."""
@@ -65,10 +66,10 @@ def _occupancy(vertices: np.ndarray, triangles: np.ndarray):
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+    scene.add_triangles(o3d_tensor(vertices.astype(np.float32)), o3d_tensor(triangles.astype(np.uint32)))
 
     def inside(points: np.ndarray) -> np.ndarray:
-        return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
+        return scene.compute_occupancy(o3d_tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
 
     return inside
 

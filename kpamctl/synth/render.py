@@ -13,6 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.camera import Camera
 from kpamctl.synth.mesh_utils import Mesh
 
@@ -81,8 +82,8 @@ class Renderer:
             v = np.asarray(obj.mesh.vertices, dtype=np.float64)
             f = np.asarray(obj.mesh.triangles, dtype=np.int64)
             self._scene.add_triangles(
-                o3d.core.Tensor(np.ascontiguousarray(v, dtype=np.float32)),
-                o3d.core.Tensor(np.ascontiguousarray(f, dtype=np.uint32)),
+                o3d_tensor(np.ascontiguousarray(v, dtype=np.float32)),
+                o3d_tensor(np.ascontiguousarray(f, dtype=np.uint32)),
             )
             # the scene stores float32 vertices: take planes from the same rounded vertices
             v32 = v.astype(np.float32).astype(np.float64)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, box_mesh, cylinder_mesh, sphere_mesh, transform_points
 from kpamctl.transforms import make_transform, rotation_rpy, translation
 
@@ -61,9 +62,7 @@ class ScenePart:
             return np.linalg.norm(np.maximum(d, 0.0), axis=1) + np.minimum(d.max(axis=1), 0.0)
         if self.shape == "sphere":
             return np.linalg.norm(local, axis=1) - self.dims[0]
-        import open3d as o3d
-
-        query = o3d.core.Tensor(p.astype(np.float32))
+        query = o3d_tensor(p.astype(np.float32))
         return self._scene.compute_signed_distance(query).numpy().astype(np.float64)
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kpamctl.errors import InputError
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, transform_points
 from kpamctl.synth.scene_meshes import ScenePart
 from kpamctl.transforms import make_transform, rotation_rpy
@@ -51,11 +52,11 @@ def find_support(parts: list[ScenePart], workspace: tuple[np.ndarray, np.ndarray
     scene = o3d.t.geometry.RaycastingScene()
     for part in parts:
         scene.add_triangles(
-            o3d.core.Tensor(part.mesh.vertices.astype(np.float32)),
-            o3d.core.Tensor(part.mesh.triangles.astype(np.uint32)),
+            o3d_tensor(part.mesh.vertices.astype(np.float32)),
+            o3d_tensor(part.mesh.triangles.astype(np.uint32)),
         )
     cx, cy = 0.5 * (lo[:2] + hi[:2])
-    ray = o3d.core.Tensor(np.array([[cx, cy, hi[2], 0.0, 0.0, -1.0]], dtype=np.float32))
+    ray = o3d_tensor(np.array([[cx, cy, hi[2], 0.0, 0.0, -1.0]], dtype=np.float32))
     hit = scene.cast_rays(ray)
     t = float(hit["t_hit"].numpy()[0])
     if not np.isfinite(t):
