@@ -31,7 +31,7 @@ def npz_bytes(arrays: dict[str, np.ndarray], compress_level: int | None = None) 
     ``np.savez_compressed``'s level for 7 % more bytes on training samples)."""
     buf = io.BytesIO()
     if compress_level is None:
-        np.savez(buf, **arrays)
+        np.savez(buf, allow_pickle=True, **arrays)
         return buf.getvalue()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compress_level) as zf:
         for name, value in arrays.items():

@@ -14,10 +14,13 @@ from kpamctl.geometry.bodies import Body, bodies_from_primitive
 class SceneSource(Protocol):
     """What the scene's bodies are built from (a ``kpamctl.spec.model.TaskSpec``): its scene
     objects by name (each a ``kind`` with ``primitives()`` and a world pose ``T_world_object``) and
-    the spec file, whose folder relative mesh paths start from. Geometry sits below the spec."""
+    the spec file, whose folder relative mesh paths start from. Geometry sits below the spec.
+    Read-only members, so that the frozen ``TaskSpec`` satisfies it."""
 
-    scene: dict[str, Any]
-    file: Path
+    @property
+    def scene(self) -> dict[str, Any]: ...
+    @property
+    def file(self) -> Path: ...
 
 
 def scene_bodies(spec: SceneSource) -> list[Body]:

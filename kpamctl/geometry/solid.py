@@ -73,7 +73,7 @@ def solid_occupancy(vertices: np.ndarray, triangles: np.ndarray, origin: np.ndar
     ray-parity votes, and the centre within the mesh's bounding box."""
     V = np.asarray(vertices, float)
     votes = sum(parity_occupancy(V, triangles, origin, voxel, shape, axis).astype(np.int8) for axis in range(3))
-    inside = votes >= 2
+    inside = np.asarray(votes >= 2)
     lo, hi = V.min(axis=0), V.max(axis=0)
     for axis in range(3):  # the centre within the mesh's bounds, axis by axis
         centres = np.asarray(origin, float)[axis] + (np.arange(shape[axis]) + 0.5) * voxel
@@ -87,5 +87,5 @@ def truth_occupancy(truth: TruthArrays, voxel: float) -> OccupancyGrid:
     world axes, one voxel of margin, layers starting one voxel under the support height) at
     ``voxel`` (m): what ``check --truth`` and ``simulate`` both judge against."""
     lo, n = truth_grid_extent(truth, voxel)
-    shape = tuple(int(k) for k in n)
+    shape = (int(n[0]), int(n[1]), int(n[2]))
     return OccupancyGrid(solid_occupancy(truth.vertices, truth.triangles, lo, voxel, shape), lo, voxel)

@@ -80,7 +80,7 @@ class OccupancyGrid:
     @property
     def shape(self) -> tuple[int, int, int]:
         """Number of voxels along x, y, z."""
-        return self.occupancy.shape  # type: ignore[return-value]
+        return self.occupancy.shape
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

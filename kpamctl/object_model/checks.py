@@ -203,7 +203,7 @@ def _grid_pieces(fail: Fail, field: PathKey, grid: OccupancyGrid) -> list[Convex
                           f"{MAX_OBJECT_PIECES} {noisy}") from None
 
 
-def _npz_arrays(path: Path, data: bytes | None = None, keys: tuple[str, ...] = None, grids: tuple[str, ...] = ("occupancy",),
+def _npz_arrays(path: Path, data: bytes | None = None, keys: tuple[str, ...] | None = None, grids: tuple[str, ...] = ("occupancy",),
                 display: str | None = None) -> dict[str, np.ndarray]:
     """The arrays ``keys`` (default :data:`_NPZ_KEYS`) an ``.npz`` has — the file at ``path``, or
     ``data`` (its bytes, named ``display``) — each read only once its header shows it within

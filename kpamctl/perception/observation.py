@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import cast
 
 import numpy as np
 
@@ -172,8 +173,8 @@ def observation_from_sample(sample: dict[str, np.ndarray]) -> Observation:
     """The :class:`Observation` stored in a training sample of :func:`kpamctl.synth.synth_dataset`."""
     category = str(sample["category"])
     origin, h = np.asarray(sample["grid_origin"], dtype=np.float64), float(sample["voxel_size"])
-    box = tuple(int(c) for c in sample["crop_box"])
+    box = cast("tuple[int, int, int, int]", tuple(int(c) for c in sample["crop_box"]))
     grid = observation_grid(sample["points"], sample["depth_crop"], box, sample["K"], sample["T_world_camera"],
                             sample["T_world_obs"], origin, h)
     return Observation(category, grid, np.asarray(sample["points"], np.float64), np.asarray(sample["T_world_obs"]),
-                       origin, h, box)  # type: ignore[arg-type]
+                       origin, h, box)

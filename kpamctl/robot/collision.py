@@ -92,7 +92,7 @@ def read_urdf(path: Path) -> tuple[str, ET.Element]:
     links = root.findall("link")
     if not links:
         raise GeometryError(f"{path}: URDF defines no <link>")
-    names = [link.get("name") for link in links]
+    names = [link.get("name", "") for link in links]
     if any(not n for n in names):
         raise GeometryError(f"{path}: a <link> has no name")
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -210,6 +210,8 @@ def parse_collision_elements(
     specs: list[PieceSpec] = []
     for link in root.findall("link"):
         lname = link.get("name")
+        if not lname:
+            raise GeometryError(f"{urdf_path}: a <link> has no name")
         for k, col in enumerate(link.findall("collision")):
             what = f"link {lname!r} collision {k}"
             T = _origin(col, what, urdf_path)
@@ -330,7 +332,7 @@ def make_shape(spec: PieceSpec, where: str) -> coal.ShapeBase:
     if spec.kind == "capsule":
         return coal.Capsule(*spec.params)
     if spec.kind == "convex":
-        return convex_hull(spec.params, f"{where}: {spec.name}")
+        return convex_hull(np.asarray(spec.params), f"{where}: {spec.name}")
     raise GeometryError(f"{where}: unknown piece kind {spec.kind!r}")
 
 

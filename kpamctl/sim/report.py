@@ -21,7 +21,7 @@ def text_lines(result: SimulationResult, trajectory: str, truth: str) -> list[st
     p = r.final_pose
     out.append(f"  final object position [{p[0][3]:.3f}, {p[1][3]:.3f}, {p[2][3]:.3f}] m, {r.place_offset_m * 1000:.1f} mm "
                f"(horizontally) from where the plan puts it; {'at rest' if r.settled else 'STILL MOVING'}")
-    if r.release_height_m is not None:
+    if r.release_height_m is not None and r.drop_m is not None and r.settle_shift_m is not None:  # set together
         out.append(f"  released {r.release_height_m * 1000:.1f} mm above where it came to rest; it then fell "
                    f"{r.drop_m * 1000:.1f} mm, moved {r.settle_shift_m * 1000:.1f} mm and turned {r.settle_turn_deg:.1f}° settling")
     if r.target:

@@ -64,6 +64,7 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
     """
     truth = read_truth_file(path, require_pose=True)
     T, V, F, category = truth.T_world_object, truth.vertices, truth.triangles, truth.category
+    assert T is not None  # require_pose
     if mass is None:
         mass = CATEGORIES[category].mass_kg
     if not (np.isfinite(mass) and mass > 0):
@@ -75,6 +76,7 @@ def load_true_object(path: str | Path, mass: float | None = None, voxel: float =
     R_inv, t_inv = T_inv[:3, :3], T_inv[:3, 3]
     boxes = []
     for piece in pieces:  # the exact voxel cover is boxes only
+        assert piece.box is not None
         lo, hi = piece.box
         boxes.append((R_inv @ ((lo + hi) / 2) + t_inv, R_inv.copy(), (hi - lo) / 2))
     return TrueObject(

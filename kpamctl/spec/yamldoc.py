@@ -169,7 +169,7 @@ def _scalar_value(tag: str, text: str) -> str | int | float | bool | None:
     if tag == _NULL and text in _NULL_WORDS:
         return None
     if tag == _INT:
-        value = _integer(text)
+        value: int | float | None = _integer(text)
     elif tag == _FLOAT:
         value = _float(text)
     elif tag in (_BOOL, _NULL):

@@ -154,7 +154,7 @@ def sample_camera(rng: np.random.Generator, target: np.ndarray, options: CameraO
     others' draws unchanged.
     """
     o = options or CameraOptions()
-    draws = {
+    draws: dict[str, Any] = {
         "distance": rng.uniform(*DISTANCE_RANGE),
         "elevation_deg": rng.uniform(*ELEVATION_RANGE_DEG),
         "azimuth_deg": rng.uniform(*AZIMUTH_RANGE_DEG),

@@ -72,7 +72,7 @@ def draw_surface(rng: np.random.Generator, z_lo: float, z_hi: float, r_min: floa
                  band: float) -> dict:
     """MugShape's facet and scan fields: facets, noise and flattened patches placed between
     heights z_lo and z_hi (metres) away from the handle band (radians)."""
-    out = dict(facets=int(rng.integers(6, 15)) if rng.random() < P_FACETS else 0)
+    out: dict = dict(facets=int(rng.integers(6, 15)) if rng.random() < P_FACETS else 0)
     if rng.random() >= P_SCAN:
         return out
     limit = min(0.0008, wall / 4)
