@@ -62,6 +62,7 @@ def run_plan(spec: str | Path, *, object_file: Path | None = None, rgbd: Path | 
         perceived = perceive(rgbd, task.category, workspace=task.workspace)
         record.obj = from_perception(perceived)
     else:
+        assert object_file is not None  # exactly one of the two, checked above
         record.obj = load_object(object_file)
     load_s = time.perf_counter() - t
 

@@ -134,9 +134,8 @@ def _recorded_trajectory(path: Path, files: dict[str, bytes]) -> dict[str, Any]:
     width = None
     for i, k in enumerate(knots):
         q = k.get("q") if isinstance(k, dict) else None
-        ok = (isinstance(k, dict) and _number(k.get("t")) and _number(k.get("gripper")) and isinstance(k.get("phase"), str)
-              and isinstance(q, list) and all(_number(v) for v in q) and len(q) == (width if width is not None else len(q)))
-        if not ok:
+        if not (isinstance(k, dict) and _number(k.get("t")) and _number(k.get("gripper")) and isinstance(k.get("phase"), str)
+                and isinstance(q, list) and all(_number(v) for v in q) and len(q) == (width if width is not None else len(q))):
             raise InputError(f"{display}: $.knots[{i}]: must hold finite t, gripper and q (as many as the other knots) and a phase")
         width = len(q)
     if "grasp" in data:

@@ -197,6 +197,7 @@ def replay_bundle(path: str | Path, *, perception: bool = True) -> ReplayReport:
                                  f"(voxels differing: {percept['voxels_differing']}); planning used the recorded outputs")
             if recorded["status"] == "preflight_failed":
                 return _replay_preflight(task, obj, seed, recorded, notes, percept)
+            assert obj is not None and bundle.report is not None  # a planned bundle holds both (bundle.manifest)
             profile = {**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": math.inf}}
             clockless = dataclasses.replace(task, profile=profile)
             control = PlanControl.replaying_from(recorded["control"])

@@ -143,6 +143,7 @@ def write_bundle(path: str | Path, run: RunRecord) -> dict[str, Any]:
     if run.error is not None:
         result = {"status": "preflight_failed", "error": run.error.to_dict()}
     else:
+        assert run.result is not None  # a run without a pre-flight error has a result
         report = run.result.report
         result = {"status": report.status, "restart": report.restart, "control": report.control}
         files["result/report.json"] = _json(report.to_dict())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
@@ -76,7 +76,7 @@ def train(
 
     check_outputs({}, inputs=[data, val], folders={"--out": out})
     fn = train_keypoints if kind is ModelKind.keypoints else train_completion
-    kwargs = {"val_dir": val, "seed": seed, "device": device, "max_minutes": max_minutes}
+    kwargs: dict[str, Any] = {"val_dir": val, "seed": seed, "device": device, "max_minutes": max_minutes}
     if epochs is not None:
         kwargs["epochs"] = epochs
     result = fn(category, data, out or PACKAGE_WEIGHTS, **kwargs)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, NoReturn, Optional
 
 import typer
 from typer import echo as _echo
@@ -44,6 +44,7 @@ def plan(
     run = planned.record
     if run.error is not None:
         _preflight_failed(run.error, run, report_file, bundle)
+    assert run.result is not None and run.obj is not None  # set whenever no pre-flight check failed
     result, report = run.result, run.result.report
     if result.trajectory is None:
         with all_or_nothing():
@@ -169,7 +170,7 @@ def _write_report_and_bundle(run, report_file: Path | None, bundle: Path | None)
         write_bundle(bundle, run)
 
 
-def _preflight_failed(exc, run, report_file: Path | None, bundle: Path | None) -> None:
+def _preflight_failed(exc, run, report_file: Path | None, bundle: Path | None) -> NoReturn:
     """A pre-flight check stopped ``plan``: a short summary, the report and bundle; exit 4."""
     from kpamctl.fileio import all_or_nothing
 

@@ -76,7 +76,7 @@ def _points_sample(points: np.ndarray, seed: int) -> np.ndarray:
 
 def eval_perception(
     category: str,
-    instances: int,
+    instances: int | None,
     *,
     seed_offset: int = 0,
     weights_dir: str | os.PathLike[str] | None = None,
@@ -97,7 +97,7 @@ def eval_perception(
     instances come from (:data:`kpamctl.synth.instance.WORLDS`).
     """
     from kpamctl.errors import KpamError
-    from kpamctl.eval.mesh_set import mesh_trials, scan_meshes
+    from kpamctl.eval.mesh_set import MeshTrial, mesh_trials, scan_meshes
     from kpamctl.perception.perceive import perceive
     from kpamctl.eval.template import fit_template, template_instance
     from kpamctl.perception.weights import read_metadata
@@ -112,10 +112,12 @@ def eval_perception(
         raise InputError(f"instances must be ≥ 1, got {instances}")
     for kind in ("keypoints", "completion"):
         read_metadata(weights_dir, category, kind)  # fail before rendering anything
+    jobs: list[tuple[int, MeshTrial | None]]
     if meshes is not None:  # the whole folder is checked before any frame is rendered
         folder_meshes = scan_meshes(meshes, category)
         jobs = [(m.seed, m) for m in mesh_trials(folder_meshes, placements)]
     else:
+        assert instances is not None  # exactly one of the two, checked above
         seeds = split_seeds("test", instances, seed_offset)
         jobs = [(s, None) for s in seeds]
     unusable: list[dict[str, Any]] = []

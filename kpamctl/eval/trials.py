@@ -112,7 +112,7 @@ def judge_trajectory(traj_path: Path, spec_path: str, truth_path: Path) -> tuple
 
     report, _ = check_files(traj_path, spec_path, truth_path=truth_path)
     low = report.minimum
-    details = {
+    details: dict[str, Any] = {
         "true_min_clearance": ({"distance": round(low.distance, 6), "required": round(low.required, 6), "pair": [low.a, low.b], "t": round(low.t, 3)}
                                if low else {}),
         "place": {k: bool(v) for k, v in report.place.items()},
@@ -177,7 +177,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         except KpamError as exc:  # the intake or the scene refused this mesh: its recorded failure
             return _unusable(out, geometries, done, todo, seed, mesh, config, str(exc), time.perf_counter() - t0)
     synth_s = time.perf_counter() - t0
-    mesh_fields = ({"mesh": mesh.name, "placement": mesh.placement, "repairs": res.repairs} if mesh is not None else {})
+    mesh_fields: dict[str, Any] = ({"mesh": mesh.name, "placement": mesh.placement, "repairs": res.repairs} if mesh is not None else {})
     try:
         t0 = time.perf_counter()
         perception = perceive(frame, task.category, workspace=task.workspace)  # the frame only; truth stays unread
@@ -341,6 +341,7 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
     if meshes is not None:
         jobs = [(m.seed, m) for m in mesh_trials(scan_meshes(meshes, task.category), placements)]
     else:
+        assert instances is not None  # exactly one of the two, checked above
         jobs = [(s, None) for s in split_seeds("test", instances, seed)]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

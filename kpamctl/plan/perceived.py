@@ -18,10 +18,13 @@ state the target, are the same in every attempt. Figures: docs/results.md.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple, Sequence
+from typing import TYPE_CHECKING, Callable, NamedTuple, Sequence
 
 from kpamctl.errors import InputError, PreflightError
 from kpamctl.object_model import CONFIDENT_CUTS, ObjectModel, from_perception
+
+if TYPE_CHECKING:
+    from kpamctl.plan.planner import PlanResult
 
 RETRIED_CHECKS = ("grasp", "hold")
 """Pre-flight checks whose failure the confident shape may cure."""
@@ -30,12 +33,11 @@ RETRIED_CHECKS = ("grasp", "hold")
 class PerceivedPlan(NamedTuple):
     """The plan kept and the object model it was planned on."""
 
-    result: object
-    """A :class:`kpamctl.plan.planner.PlanResult`."""
+    result: PlanResult
     obj: ObjectModel
 
 
-def plan_perceived(perception, planner: Callable[[ObjectModel], object], *, obj: ObjectModel | None = None,
+def plan_perceived(perception, planner: Callable[[ObjectModel], PlanResult], *, obj: ObjectModel | None = None,
                    cuts: Sequence[float] = CONFIDENT_CUTS) -> PerceivedPlan:
     """Plan with ``planner`` (object model → PlanResult) on ``perception``'s object (``obj`` when
     already built by :func:`~kpamctl.object_model.from_perception`), then on its confident shapes
@@ -50,7 +52,7 @@ def plan_perceived(perception, planner: Callable[[ObjectModel], object], *, obj:
         first, first_error = None, exc
     if first is not None and first.trajectory is not None:
         return PerceivedPlan(first, obj)
-    why = str(first_error) if first_error is not None else first.report.message
+    why = str(first_error) if first is None else first.report.message  # first is None just when it raised
     for level in cuts:
         try:
             cut = from_perception(perception, confidence=level)
@@ -68,4 +70,5 @@ def plan_perceived(perception, planner: Callable[[ObjectModel], object], *, obj:
             return PerceivedPlan(again, cut)
     if first_error is not None:
         raise first_error
+    assert first is not None  # the first attempt returned when it did not raise
     return PerceivedPlan(first, obj)
