@@ -145,7 +145,7 @@ def check_folder_output(option: str, path: Path) -> None:
         raise InputError(f"{option} {path}: folder {base} is not writable")
 
 
-def check_outputs(files: Mapping[str, str | Path | None], inputs: Iterable[str | Path | None] = (),
+def check_outputs(files: Mapping[str, str | Path | None], inputs: Iterable[str | os.PathLike[str] | None] = (),
                   folders: Mapping[str, str | Path | None] | None = None) -> None:
     """Before any work: every output file (option → path) and output folder can be written, no
     two outputs are the same path and no output is one of the command's ``inputs``. ``None`` entries

@@ -43,7 +43,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -184,12 +184,12 @@ def intake_mesh(
     counts["debris_faces"] = int(sum(len(part.faces) for part, d in zip(parts, debris) if d))
     parts = [part for part, d in zip(parts, debris) if not d]
 
-    kept = trimesh.util.concatenate(parts)
+    kept = cast("trimesh.Trimesh", trimesh.util.concatenate(parts))  # meshes in, a mesh out
     factor, reason = _scale(p, kept.vertices, category, scale)
     if factor != 1.0:
         for part in parts:
             part.apply_scale(factor)
-        kept = trimesh.util.concatenate(parts)
+        kept = cast("trimesh.Trimesh", trimesh.util.concatenate(parts))
     size = float(np.ptp(kept.vertices, axis=0).max())
     if size <= 0.0:
         raise GeometryError(f"{p}: mesh has zero extent")

@@ -6,6 +6,7 @@ finite. ``_read`` is private to the mesh intake by convention."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -40,7 +41,7 @@ def _read(p: Path) -> tuple[np.ndarray, np.ndarray]:
         vertices, triangles = _read_obj_polygons(p)
     else:
         with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-            mesh = o3d.io.read_triangle_mesh(str(p))
+            mesh = o3d.io.read_triangle_mesh(p)
         vertices = np.asarray(mesh.vertices, dtype=np.float64).copy()
         triangles = np.asarray(mesh.triangles, dtype=np.int64).copy()
     if len(triangles) == 0 or len(vertices) == 0:
@@ -63,7 +64,7 @@ def _read_obj_polygons(path: Path) -> tuple[np.ndarray, np.ndarray]:
     import trimesh
 
     try:
-        mesh = trimesh.load(str(path), file_type="obj", force="mesh", process=False)
+        mesh = cast("trimesh.Trimesh", trimesh.load(str(path), file_type="obj", force="mesh", process=False))  # force="mesh"
     except Exception as exc:  # noqa: BLE001 - any parser failure is this file's problem
         raise GeometryError(f"{path}: cannot read the OBJ file: {exc}") from None
     return np.asarray(mesh.vertices, dtype=np.float64).copy(), np.asarray(mesh.faces, dtype=np.int64).copy()
@@ -81,7 +82,8 @@ def _ply_header_problem(path: Path) -> str | None:
     if end < 0:
         return f"PLY header has no 'end_header' line in its first {PLY_HEADER_BYTES} bytes"
     body = path.stat().st_size - (head.find(b"\n", end) + 1 if head.find(b"\n", end) >= 0 else len(head))
-    binary, need, elements = False, 0, []
+    binary, need = False, 0
+    elements: list[list[Any]] = []  # [name, count, bytes per element]
     for raw in head[:end].decode("latin-1").splitlines():
         words = raw.split()
         if not words or words[0] in ("ply", "comment", "obj_info"):

@@ -70,6 +70,7 @@ class KeypointNet(nn.Module):
         self.score = nn.Conv3d(c, k, 1)
         self.offset = nn.Conv3d(c, 3 * k, 1)
         nn.init.zeros_(self.offset.weight)
+        assert self.offset.bias is not None  # Conv3d's bias is on by default
         nn.init.zeros_(self.offset.bias)
         self.sigma_w = nn.Parameter(torch.zeros(k, c + 1))
         self.sigma_b = nn.Parameter(torch.zeros(k))

@@ -142,7 +142,8 @@ def _keypoint_task(category: str, device: str, widths: tuple[int, ...] | None) -
     from kpamctl.perception.keypoint_net import KeypointNet, KeypointNetConfig, keypoint_loss
 
     names = list(CATEGORIES[category].keypoints)
-    cfg = KeypointNetConfig(n_keypoints=len(names), **({"widths": tuple(widths)} if widths else {}))
+    given: dict[str, Any] = {"widths": tuple(widths)} if widths else {}
+    cfg = KeypointNetConfig(n_keypoints=len(names), **given)
     model = KeypointNet(cfg)
 
     def targets(data: SampleSet, idx: np.ndarray, mirror: np.ndarray) -> Any:
@@ -179,7 +180,8 @@ def _completion_task(category: str, device: str, widths: tuple[int, ...] | None)
 
     from kpamctl.perception.completion_net import CompletionNet, CompletionNetConfig, completion_loss
 
-    cfg = CompletionNetConfig(**({"widths": tuple(widths)} if widths else {}))
+    given: dict[str, Any] = {"widths": tuple(widths)} if widths else {}
+    cfg = CompletionNetConfig(**given)
     model = CompletionNet(cfg)
 
     def targets(data: SampleSet, idx: np.ndarray, mirror: np.ndarray) -> Any:
@@ -196,7 +198,7 @@ def _completion_task(category: str, device: str, widths: tuple[int, ...] | None)
         for c, name in enumerate(("envelope", "walls")):
             truth = data.targets[:, c].astype(bool)
             by_t = {float(t): float(np.mean([iou(p > t, g) for p, g in zip(probs[:, c], truth)])) for t in THRESHOLDS}
-            best = max(by_t, key=by_t.get)
+            best = max(by_t, key=lambda t: by_t[t])
             out[f"threshold_{name}"] = best
             out["iou" if name == "envelope" else "iou_walls"] = by_t[best]
             out[f"iou_{name}_by_threshold"] = by_t

@@ -91,7 +91,7 @@ def _load_cached(pt: str, mtime_ns: int, category: str, kind: str, device: str, 
                          f"({meta.get('input')}); retrain with `kpamctl train {kind} --category {category}`")
     try:
         if kind == "keypoints":
-            model = KeypointNet(KeypointNetConfig.from_dict(meta["model"]["config"]))
+            model: KeypointNet | CompletionNet = KeypointNet(KeypointNetConfig.from_dict(meta["model"]["config"]))
         else:
             model = CompletionNet(CompletionNetConfig.from_dict(meta["model"]["config"]))
         state = torch.load(pt, map_location="cpu", weights_only=True)

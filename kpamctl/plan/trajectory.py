@@ -117,7 +117,7 @@ def load_trajectory(path: str | Path) -> Trajectory:
     data = _json_data(str(path), text) if text is not None else None
     if data is not None and not _has_problems(data):
         return _build(data, str(path))
-    doc = _json_document(str(path), text, data) if data is not None else load_yaml(path, max_bytes=MAX_DOCUMENT_BYTES)
+    doc = _json_document(str(path), text, data) if text is not None and data is not None else load_yaml(path, max_bytes=MAX_DOCUMENT_BYTES)
     problems = [doc.diagnostic(where, message) for where, message in _limit_problems(doc.data)]
     if not problems:
         problems = schema_diagnostics(doc, "trajectory")

@@ -133,7 +133,7 @@ def _messages(error: ValidationError, doc: YamlDocument) -> list[Diagnostic]:
     if v == "const":
         return [doc.diagnostic(path, f"must be {json.dumps(error.validator_value)}, got {json.dumps(inst)}")]
     if v == "type":
-        wanted = error.validator_value if isinstance(error.validator_value, list) else [error.validator_value]
+        wanted: list[str] = error.validator_value if isinstance(error.validator_value, list) else [error.validator_value]
         words = " or ".join(_TYPE_WORDS.get(w, w) for w in wanted)
         msg = f"expected {words}, got {_type_word(inst)}"
         if isinstance(inst, str) and "number" in wanted and any(u in inst for u in ("mm", "cm", "m", "deg")):

@@ -20,7 +20,7 @@ import importlib
 import json
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -28,6 +28,12 @@ from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, transform_points
+
+
+def rgb(values: Iterable[float]) -> tuple[float, float, float]:
+    """An RGB colour's three components (in [0, 1]; from colorsys or numpy) as Python floats."""
+    r, g, b = (float(v) for v in values)
+    return r, g, b
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,7 +165,7 @@ def _occupancy(
     lo = np.clip(np.floor((local.min(axis=0) - origin) / voxel_size).astype(int), 0, shape)
     hi = np.clip(np.ceil((local.max(axis=0) - origin) / voxel_size).astype(int), 0, shape)
     occ = np.zeros(shape, dtype=bool)
-    sub = tuple(int(b - a) for a, b in zip(lo, hi))
+    sub = (int(hi[0] - lo[0]), int(hi[1] - lo[1]), int(hi[2] - lo[2]))
     if min(sub) <= 0:
         return occ
     pts = transform_points(T, grid_points(origin + lo * voxel_size, voxel_size, sub, supersample))

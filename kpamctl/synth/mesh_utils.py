@@ -17,7 +17,8 @@ All lengths are metres; vertex arrays are float64 (V, 3), triangle arrays int64 
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -29,7 +30,8 @@ class Mesh(NamedTuple):
     triangles: np.ndarray
 
 
-class GridSurface(NamedTuple):
+@dataclass(frozen=True)
+class GridSurface:
     """A grid surface: its mesh and ``index[i, j]``, the vertex index of column i, point j."""
 
     mesh: Mesh
@@ -149,7 +151,7 @@ def merge(meshes: list[Mesh]) -> Mesh:
     return Mesh(np.concatenate(verts), np.concatenate(tris))
 
 
-def box_mesh(size: np.ndarray | list[float]) -> Mesh:
+def box_mesh(size: np.ndarray | Sequence[float]) -> Mesh:
     """A box of full extents ``size`` [x, y, z] metres centred on the origin."""
     hx, hy, hz = (0.5 * float(s) for s in size)
     v = np.array(

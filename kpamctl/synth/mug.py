@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import colorsys
 from dataclasses import asdict, dataclass, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from kpamctl.synth.instance import Instance
+from kpamctl.synth.instance import Instance, rgb
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, orient_like, resample_polyline, revolve, smoothstep, tube_faces
 from kpamctl.synth import mug_families as mf
 from kpamctl.synth import mug_shapes as ms
@@ -112,8 +112,8 @@ def _sample_classic(seed: int) -> MugParams:
     lip = rng.uniform(0.001, 0.0025) if has_lip else 0.0
     lip_height = rng.uniform(0.004, 0.008)
     hue, sat, val = rng.random(), rng.uniform(0.15, 0.9), rng.uniform(0.35, 0.95)
-    color = tuple(float(c) for c in colorsys.hsv_to_rgb(hue, sat, val))
-    body = dict(
+    color = rgb(colorsys.hsv_to_rgb(hue, sat, val))
+    body: dict[str, Any] = dict(
         radius=radius, taper=taper, height=height, wall=wall, bottom=bottom, fillet=fillet,
         foot=foot, foot_recess=recess, foot_width=foot_width, lip=lip, lip_height=lip_height,
     )
@@ -170,7 +170,7 @@ def _sample_wide(seed: int, classic: MugParams) -> MugParams:
         b = WallProfile(p)
         r_min = float(b.r_out(np.linspace(0, p.height, 64)).min())
         surface = mf.draw_surface(rng, *b.skin_range(), r_min, p.wall, _band(p, b))
-        p = replace(p, shape=replace(p.shape, **surface))
+        p = replace(p, shape=replace(ms.wide(p.shape), **surface))
         if _handle_problem(p) is None:
             return p
     raise RuntimeError(f"mug seed {seed}: no valid wide mug in 400 draws")  # never seen in practice
@@ -230,7 +230,7 @@ def _piecewise_line(p: MugParams, e_top: np.ndarray, e_bot: np.ndarray, n_top: n
                     n_bot: np.ndarray) -> np.ndarray:
     """Dense centreline (x–z, metres) of a square, angular or ring handle: straight pieces and
     arcs, the corners rounded by ``handle_corner``."""
-    sh = p.shape
+    sh = ms.wide(p.shape)
     if p.handle_shape == "ring":
         pts = ms.ring_points(e_top, e_bot, n_top, n_bot, sh.handle_neck, sh.handle_ring)
         radii = np.zeros(len(pts))
@@ -312,7 +312,7 @@ def _handle_problem(p: MugParams) -> str | None:
 
 def _wide_problem(p: MugParams, body: WallProfile, line: np.ndarray, w: np.ndarray) -> str | None:
     """The wide world's extra checks of a handle (centreline ``line``, normals ``w``) and body."""
-    b, sh = 0.5 * p.handle_thickness, p.shape
+    b, sh = 0.5 * p.handle_thickness, ms.wide(p.shape)
     if (line[:, 1] - b * np.abs(w[:, 1])).min() < 0.002:
         return "handle below the base"
     if np.hypot(line[:, 0] + b, 0.5 * p.handle_width).max() > MAX_EXTENT:
@@ -348,7 +348,7 @@ def _body_problem(p: MugParams) -> str | None:
 def _shaped_columns(p: MugParams, body: WallProfile, profile: np.ndarray, thetas: np.ndarray, n_outer: int) -> np.ndarray:
     """Grid columns (N×M×3, metres) of ``profile`` (its first ``n_outer`` points: the outer side)
     revolved to ``thetas`` with the wide world's facets and surface displacement."""
-    sh, z = p.shape, profile[:, 1]
+    sh, z = ms.wide(p.shape), profile[:, 1]
     offset = ms.surface_offset(sh, thetas, z, np.arange(len(z)) < n_outer, body.r_out, body.dr, _band(p, body), *body.skin_range())
     scale = np.where(z > p.height, 1.0, ms.facet_scale(thetas, sh.facets)[:, None])  # the envelope's cap stays round
     r = scale * profile[None, :, 0] + offset

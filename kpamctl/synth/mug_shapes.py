@@ -45,6 +45,13 @@ class MugShape:
     handle_near_rim: bool = False  # upper attachment drawn next to the rim
 
 
+def wide(shape: MugShape | None) -> MugShape:
+    """``shape``, which every wide-world mug has (ValueError for a classic mug's None)."""
+    if shape is None:
+        raise ValueError("a classic mug has no wide-world shape")
+    return shape
+
+
 def _bump_u(t: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
     """Piecewise-linear map of the height fraction t to u in [0, 1] with u(q) = 0.5, and du/dt."""
     below = t < q

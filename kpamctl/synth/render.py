@@ -127,7 +127,7 @@ class Renderer:
         import open3d as o3d
 
         out = self._scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)), nthreads=self.nthreads)
-        gid = out["geometry_ids"].numpy()
+        gid: np.ndarray = out["geometry_ids"].numpy()
         pid = out["primitive_ids"].numpy()
         last = np.uint32(len(self._offsets) - 1)
         hit = gid < last

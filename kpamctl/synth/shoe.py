@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from kpamctl.synth.instance import Instance
+from kpamctl.synth.instance import Instance, rgb
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, smoothstep
 from kpamctl.synth.shoe_shapes import STYLISED_TOES, draw_family, draw_modifiers, draw_wide, heel_rise, tab_lift
 
@@ -147,7 +147,7 @@ def _sample_classic(seed: int) -> ShoeParams:
             collar_side=rng.uniform(0.70, 0.85),
             collar_gap=rng.uniform(0.005, 0.009),
             vamp_bulge=rng.uniform(0.0, 0.08),
-            color=tuple(float(c) for c in colorsys.hsv_to_rgb(hue, sat, val)),
+            color=rgb(colorsys.hsv_to_rgb(hue, sat, val)),
         )
         if _Shoe(p).problem is None:
             return p
@@ -290,7 +290,7 @@ class _Shoe:
         elif (self.z_c - p.wall - self.z_st(self.c[0] + self.rho_c * ct) < 0.012).any():
             self.problem = "collar too low"
 
-    def z_b(self, x: np.ndarray) -> np.ndarray:
+    def z_b(self, x: np.ndarray | float) -> np.ndarray:
         """Height of the outsole's bottom at x, metres: the toe spring ahead of ``ball_x −
         spring_lead`` and, on a rocker sole, the heel's rise behind the flat middle."""
         p = self.p

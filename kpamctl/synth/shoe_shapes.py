@@ -135,7 +135,7 @@ def draw_wide(rng: np.random.Generator, base: Draw, family: str, modifiers: tupl
 # --- geometry helpers ----------------------------------------------------------------------------
 
 
-def heel_rise(x: np.ndarray, length: float, rise: float, rise_length: float) -> np.ndarray:
+def heel_rise(x: np.ndarray | float, length: float, rise: float, rise_length: float) -> np.ndarray:
     """Rise (metres) of a rocker outsole towards the heel at x: ``rise`` at the heel tip (−L/2),
     falling quadratically to 0 at ``rise_length`` metres ahead of it."""
     t = np.clip((-0.5 * length + rise_length - np.asarray(x)) / rise_length, 0.0, 1.0)
