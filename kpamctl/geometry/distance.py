@@ -108,7 +108,8 @@ class _Jacobians:
     __slots__ = ("kin", "nq", "_cache")
 
     def __init__(self, kin: Kinematics, nq: int):
-        self.kin, self.nq, self._cache = kin, nq, {}
+        self.kin, self.nq = kin, nq
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def along(self, frame: int, point: np.ndarray, n: np.ndarray) -> np.ndarray:
         """nᵀ J(point) for a point rigidly attached to ``frame``: nᵀJ_v + (r × n)ᵀJ_ω."""
@@ -189,7 +190,10 @@ class CollisionWorld:
     def _object(self, kin: Kinematics, obj: ObjectState | None) -> _Placed | None:
         if obj is None or not obj.bodies:
             return None
-        T_key = obj.T_ee_object.tobytes() if obj.attached else (None if obj.T_world_object is None else obj.T_world_object.tobytes())
+        return self._object_placed(kin, obj)
+
+    def _object_placed(self, kin: Kinematics, obj: ObjectState) -> _Placed:
+        T_key = obj.T_ee_object.tobytes() if obj.T_ee_object is not None else (None if obj.T_world_object is None else obj.T_world_object.tobytes())
         return self._cached(("object", id(kin), kin.stamp, id(obj.bodies), obj.attached, T_key), lambda: self._place_object(kin, obj))
 
     def _place_object(self, kin: Kinematics, obj: ObjectState) -> _Placed:
@@ -219,10 +223,10 @@ class CollisionWorld:
         placed_obj = self._object(kin, obj)
         static = self._static
         groups = [(robot, static, self._all_pairs(len(robot.bodies), len(static.bodies)))]
-        if placed_obj is not None:
+        if obj is not None and placed_obj is not None:
             groups.append((robot, placed_obj, self._object_pairs(obj, len(placed_obj.bodies))))
             if placed_obj.kind == _HELD:
-                env = placed_obj if obj.envelope is None else self._object(kin, obj.against_scene)
+                env = placed_obj if obj.envelope is None else self._object_placed(kin, obj.against_scene)
                 groups.append((env, static, self._all_pairs(len(env.bodies), len(static.bodies))))
         if self_collision and len(self._self_pairs):
             groups.append((robot, robot, self._self_pairs))
@@ -259,12 +263,13 @@ class CollisionWorld:
         o0, o1 = self._object(kin0, obj), self._object(kin1, obj)
         static = self._static
         groups = [(r0, r1, static, self._all_pairs(len(r0.bodies), len(static.bodies)))]
-        if o0 is not None and o0.kind == _STATIC:
-            groups.append((r0, r1, o0, self._object_pairs(obj, len(o0.bodies))))
-        if o0 is not None and o0.kind == _HELD:
-            if obj.envelope is not None:
-                o0, o1 = self._object(kin0, obj.against_scene), self._object(kin1, obj.against_scene)
-            groups.append((o0, o1, static, self._all_pairs(len(o0.bodies), len(static.bodies))))
+        if obj is not None and o0 is not None and o1 is not None:  # an object with bodies
+            if o0.kind == _STATIC:
+                groups.append((r0, r1, o0, self._object_pairs(obj, len(o0.bodies))))
+            if o0.kind == _HELD:
+                if obj.envelope is not None:
+                    o0, o1 = self._object_placed(kin0, obj.against_scene), self._object_placed(kin1, obj.against_scene)
+                groups.append((o0, o1, static, self._all_pairs(len(o0.bodies), len(static.bodies))))
         rows: list[SweptRow] = []
         J0, J1 = _Jacobians(kin0, self.robot.nq), _Jacobians(kin1, self.robot.nq)
         for M0, M1, S, pairs in groups:

@@ -160,16 +160,16 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
         bases, tilted = _approach_frames(x, approach, cone)
         for t in exits:
             for R in bases:
-                frame = ctx.evaluate(p + 0.5 * t * x, R)
-                if isinstance(frame, str) and frame == _HAND_OBJECT:  # tilting the approach about the closing line may clear it
+                made = ctx.evaluate(p + 0.5 * t * x, R)
+                if isinstance(made, str) and made == _HAND_OBJECT:  # tilting the approach about the closing line may clear it
                     for R2 in tilted(R):
-                        frame = ctx.evaluate(p + 0.5 * t * x, R2)
-                        if isinstance(frame, _Frame):
+                        made = ctx.evaluate(p + 0.5 * t * x, R2)
+                        if isinstance(made, _Frame):
                             break
-                if isinstance(frame, _Frame):
-                    found.append(frame)
+                if isinstance(made, _Frame):
+                    found.append(made)
                 else:
-                    _count(reasons, frame)
+                    _count(reasons, made)
     found.sort(key=lambda f: f.cost)
     kept = _Suppressor()
     out: list[AntipodalGrasp] = []
@@ -178,10 +178,11 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
         if kept.duplicate(frame):
             continue
         if scene:
-            frame = _lift_clear(ctx, frame, scene, clearance)
-            if frame is None:
+            lifted = _lift_clear(ctx, frame, scene, clearance)
+            if lifted is None:
                 _count(reasons, "hand meets the scene")
                 continue
+            frame = lifted
             if kept.duplicate(frame):
                 continue
         kept.add(frame)

@@ -164,6 +164,7 @@ class _Context:
         y_sweep = pad.half_y + h[1] + self.hand_pad
         swept = (np.abs(U[:, 1]) <= y_sweep) & (U[:, 2] >= pad.z_lo - self.offset - h[2] - self.hand_pad) & (U[:, 2] <= pad.z_hi + h[2] + self.hand_pad)
         outer = _cluster(np.append(lo_x[swept], lo), np.append(hi_x[swept], hi), mid, self.finger_gap)
+        assert outer is not None  # the run between the pads is among the intervals
         reach = max(outer[1] - mid, mid - outer[0])  # the sweep's material on either side of the centre
         opening = min(max_open, 2 * (reach + FINGER_CLEARANCE))
         if opening / 2 - reach < self.min_clear - 1e-9:  # a body exactly as wide as the stroke allows fits

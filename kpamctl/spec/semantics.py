@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
-from typing import Any, Iterator, NamedTuple
+from typing import Any, Iterator, NamedTuple, TypeGuard
 
 import numpy as np
 
@@ -48,7 +48,7 @@ def _get(data: Any, *keys: str | int) -> Any:
     return data
 
 
-def _is_vec(value: Any, n: int) -> bool:
+def _is_vec(value: Any, n: int) -> TypeGuard[list[float]]:
     return isinstance(value, list) and len(value) == n and all(
         isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
     )
@@ -172,7 +172,7 @@ def scene_context(data: dict) -> SpecContext:
             scene[name] = kind
         except Exception:  # noqa: BLE001 - malformed parameters were reported by the schema pass
             unresolved.add(name)
-    category = CATEGORIES.get(data.get("category")) if isinstance(data.get("category"), str) else None
+    category = CATEGORIES.get(c) if isinstance(c := data.get("category"), str) else None
     return SpecContext(
         keypoints=names,
         scene=scene,

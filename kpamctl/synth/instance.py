@@ -30,7 +30,7 @@ from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, transform_points
 
 
-def rgb(values: Iterable[float]) -> tuple[float, float, float]:
+def rgb_triple(values: Iterable[float]) -> tuple[float, float, float]:
     """An RGB colour's three components (in [0, 1]; from colorsys or numpy) as Python floats."""
     r, g, b = (float(v) for v in values)
     return r, g, b

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from kpamctl.synth.instance import Instance, rgb
+from kpamctl.synth.instance import Instance, rgb_triple
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, orient_like, resample_polyline, revolve, smoothstep, tube_faces
 from kpamctl.synth import mug_families as mf
 from kpamctl.synth import mug_shapes as ms
@@ -112,7 +112,7 @@ def _sample_classic(seed: int) -> MugParams:
     lip = rng.uniform(0.001, 0.0025) if has_lip else 0.0
     lip_height = rng.uniform(0.004, 0.008)
     hue, sat, val = rng.random(), rng.uniform(0.15, 0.9), rng.uniform(0.35, 0.95)
-    color = rgb(colorsys.hsv_to_rgb(hue, sat, val))
+    color = rgb_triple(colorsys.hsv_to_rgb(hue, sat, val))
     body: dict[str, Any] = dict(
         radius=radius, taper=taper, height=height, wall=wall, bottom=bottom, fillet=fillet,
         foot=foot, foot_recess=recess, foot_width=foot_width, lip=lip, lip_height=lip_height,

@@ -26,7 +26,7 @@ from kpamctl.category import CATEGORIES
 from kpamctl.errors import GeometryError, InputError
 from kpamctl.fileio import read_json
 from kpamctl.limits import MAX_COORDINATE_M, MAX_SPEC_BYTES
-from kpamctl.synth.instance import DEFAULT_WORLD, make_instance, rgb
+from kpamctl.synth.instance import DEFAULT_WORLD, make_instance, rgb_triple
 from kpamctl.synth.mesh_utils import Mesh
 from kpamctl.transforms import translation
 
@@ -114,7 +114,7 @@ def user_object(
     lo, hi = v.min(axis=0), v.max(axis=0)
     base = translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
     rng = np.random.default_rng([int(seed), 0x75736572])
-    color = rgb(colorsys.hsv_to_rgb(rng.random(), rng.uniform(0.15, 0.8), rng.uniform(0.4, 0.9)))
+    color = rgb_triple(colorsys.hsv_to_rgb(rng.random(), rng.uniform(0.15, 0.8), rng.uniform(0.4, 0.9)))
     path = Path(mesh_path).resolve()
     params = {
         "mesh": str(path),

@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from kpamctl.synth.instance import Instance, rgb
+from kpamctl.synth.instance import Instance, rgb_triple
 from kpamctl.synth.mesh_utils import Mesh, grid_surface, smoothstep
 from kpamctl.synth.shoe_shapes import STYLISED_TOES, draw_family, draw_modifiers, draw_wide, heel_rise, tab_lift
 
@@ -147,7 +147,7 @@ def _sample_classic(seed: int) -> ShoeParams:
             collar_side=rng.uniform(0.70, 0.85),
             collar_gap=rng.uniform(0.005, 0.009),
             vamp_bulge=rng.uniform(0.0, 0.08),
-            color=rgb(colorsys.hsv_to_rgb(hue, sat, val)),
+            color=rgb_triple(colorsys.hsv_to_rgb(hue, sat, val)),
         )
         if _Shoe(p).problem is None:
             return p

@@ -17,7 +17,7 @@ import numpy as np
 
 from kpamctl.spec.model import TaskSpec
 from kpamctl.synth.camera import Camera, CameraOptions, sample_camera
-from kpamctl.synth.instance import rgb
+from kpamctl.synth.instance import rgb_triple
 from kpamctl.synth.mesh_utils import Mesh, transform_points
 from kpamctl.synth.noise import DEFAULT_NOISE, NoiseModel, apply_depth_noise, apply_rgb_noise
 from kpamctl.synth.objects import SynthObject
@@ -157,7 +157,7 @@ def synth_view(
     # one colour jitter per scene object (not per part)
     jit = {name: rng_scene.uniform(0.85, 1.15, size=3) for name in spec.scene}
     objects = objects[:1] + [
-        RenderObject(o.mesh, o.instance_id, rgb(np.clip(np.asarray(o.color) * jit[p.object_name], 0, 1)))
+        RenderObject(o.mesh, o.instance_id, rgb_triple(np.clip(np.asarray(o.color) * jit[p.object_name], 0, 1)))
         for o, p in zip(objects[1:], ctx.parts)
     ]
     renderer = Renderer(objects, nthreads=nthreads)

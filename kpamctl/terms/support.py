@@ -66,7 +66,7 @@ class Support(TermType):
             w = np.sqrt(self.weight)
             return as_rows("cost", w * h[low], w * Jh[low], knot.nq)
         near = np.flatnonzero(h <= h[low] + BOTTOM_BAND)
-        values = [[h[low] - float(self.params["tolerance"])], -h[near]]
+        values: list[np.ndarray | list[float]] = [[h[low] - float(self.params["tolerance"])], -h[near]]
         jac = [Jh[low][None, :], -Jh[near]]
         if self.face is not None:
             uv = (V[near] - self.origin) @ self.in_plane.T  # (n, 2) metres in the anchor's x, y
