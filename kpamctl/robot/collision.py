@@ -111,6 +111,15 @@ def read_urdf(path: Path) -> tuple[str, ET.Element]:
     return text, root
 
 
+def joint_link(joint: ET.Element, tag: str) -> str:
+    """The link a joint's ``<parent>`` or ``<child>`` (``tag``) names (:func:`read_urdf` checks that it has one)."""
+    el = joint.find(tag)
+    ref = None if el is None else el.get("link")
+    if ref is None:
+        raise GeometryError(f"joint {joint.get('name') or '?'!r} has no <{tag} link=...>")
+    return ref
+
+
 def _floats(text: str | None, n: int, what: str, path: Path) -> list[float]:
     try:
         vals = [float(v) for v in (text or "").split()]

@@ -66,3 +66,8 @@ class SceneKind:
     def primitives(self) -> list[Primitive]:
         """The object's solid geometry as convex primitives (or one mesh), object frame."""
         raise NotImplementedError(f"scene kind '{self.key}' declares no geometry")
+
+    def inner_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """A container's inner volume: its lower and upper corner, object frame, metres (the
+        ``container`` kind overrides it; the spec's checks let terms name only containers)."""
+        raise TypeError(f"scene kind '{self.key}' is not a container")

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from kpamctl.errors import GeometryError, InputError
-from kpamctl.robot.collision import _origin, fuse_capsules, parse_collision_elements, read_urdf
+from kpamctl.robot.collision import _origin, fuse_capsules, joint_link, parse_collision_elements, read_urdf
 from kpamctl.robot.model import RobotModel
 from kpamctl.scene.base import Primitive
 from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
@@ -145,8 +145,7 @@ def quat_wxyz(R: np.ndarray) -> np.ndarray:
         q[1 + i] = 0.25 * s
         q[1 + j] = (R[j, i] + R[i, j]) / s
         q[1 + k] = (R[k, i] + R[i, k]) / s
-    q = np.asarray(q)
-    return q / np.linalg.norm(q)
+    return np.asarray(q) / np.linalg.norm(q)
 
 
 def _place(el: ET.Element, T: np.ndarray) -> None:
@@ -218,7 +217,7 @@ def _inertial(body: ET.Element, link: ET.Element, where: Path) -> None:
     T = _origin(el, f"link {link.get('name')!r} inertial", where)
     m_el, i_el = el.find("mass"), el.find("inertia")
     try:
-        mass = float(m_el.get("value")) if m_el is not None else 0.0
+        mass = float(m_el.get("value", "")) if m_el is not None else 0.0
         inertia = {k: float(i_el.get(k, 0.0)) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")} if i_el is not None else {}
     except (TypeError, ValueError):
         raise GeometryError(f"{where}: link {link.get('name')!r}: inertial mass or inertia is not a number") from None
@@ -248,12 +247,12 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
     fixed at ``T_world_root`` (the gripper alone, for calibration); default the whole robot."""
     where = Path(robot.urdf_path)
     _text, root = read_urdf(where)
-    links = {link.get("name"): link for link in root.findall("link")}
+    links = {link.get("name", ""): link for link in root.findall("link")}  # read_urdf: every link named
     joints = root.findall("joint")
-    child_of = {j.find("child").get("link"): j for j in joints}
+    child_of = {joint_link(j, "child"): j for j in joints}
     children: dict[str, list[ET.Element]] = {}
     for j in joints:
-        children.setdefault(j.find("parent").get("link"), []).append(j)
+        children.setdefault(joint_link(j, "parent"), []).append(j)
     roots = [n for n in links if n not in child_of]
     if len(roots) != 1:
         raise GeometryError(f"{where}: a robot needs exactly one root link, found {roots}")
@@ -264,15 +263,15 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
     if gripper is None:
         raise InputError(f"robot '{robot.name}' has no gripper the simulation can close (built-in robots have one)")
     ratios = {gj.name: gj for gj in gripper.joints}
-    finger_links = {j.find("child").get("link") for j in joints if j.get("name") in ratios}
+    finger_links = {joint_link(j, "child") for j in joints if j.get("name") in ratios}
     arm = set(robot.joint_names)
     ee = robot.pinocchio_model.frames[robot.ee_frame_id]
     ee_link = ee.name if ee.name in links else None
     if ee_link is None:  # a joint frame: the frame of that joint's child link
-        j = next((j for j in joints if j.get("name") == ee.name), None)
-        if j is None:
+        ee_joint = next((j for j in joints if j.get("name") == ee.name), None)
+        if ee_joint is None:
             raise GeometryError(f"{where}: tool frame {ee.name!r} is neither a link nor a joint")
-        ee_link = j.find("child").get("link")
+        ee_link = joint_link(ee_joint, "child")
     finger_geoms: list[str] = []
     fingers: list[FingerJoint] = []
     limits: list[tuple[float, float]] = []
@@ -292,9 +291,9 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
         link = links[lname]
         _inertial(body, link, where)
         if joint is not None and joint.get("type") in ("revolute", "prismatic", "continuous"):
-            jname = joint.get("name")
+            jname = joint.get("name", "")
             axis_el = joint.find("axis")
-            axis = [float(v) for v in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()]
+            axis = [float(v) for v in (axis_el.get("xyz", "1 0 0") if axis_el is not None else "1 0 0").split()]
             lim = joint.find("limit")
             lo = float(lim.get("lower", "0")) if lim is not None else 0.0
             hi = float(lim.get("upper", "0")) if lim is not None else 0.0
@@ -331,7 +330,7 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
         if lname == ee_link:  # a joint's frame is its child link's frame
             _sub(body, "site", name="ee", size="0.005", rgba="1 0 0 0")
         for child_joint in children.get(lname, []):
-            child = child_joint.find("child").get("link")
+            child = joint_link(child_joint, "child")
             add_link(body, child, _origin(child_joint, f"joint {child_joint.get('name')!r}", where), child_joint,
                      finger or child in finger_links)
 
@@ -427,7 +426,7 @@ def gripper_link(robot: RobotModel) -> str:
     """The link the gripper's finger joints hang from (the WSG 50's body)."""
     _text, root = read_urdf(Path(robot.urdf_path))
     names = {gj.name for gj in (robot.gripper.joints if robot.gripper else ())}
-    parents = {j.find("parent").get("link") for j in root.findall("joint") if j.get("name") in names}
+    parents = {joint_link(j, "parent") for j in root.findall("joint") if j.get("name") in names}
     if len(parents) != 1:
         raise GeometryError(f"{robot.urdf_path}: the finger joints hang from {sorted(parents)}, not one link")
     return parents.pop()
