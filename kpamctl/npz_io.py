@@ -11,7 +11,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Iterable, NamedTuple
+from typing import Any, Iterable, NamedTuple, cast
 
 import numpy as np
 
@@ -31,7 +31,7 @@ def npz_bytes(arrays: dict[str, np.ndarray], compress_level: int | None = None) 
     ``np.savez_compressed``'s level for 7 % more bytes on training samples)."""
     buf = io.BytesIO()
     if compress_level is None:
-        np.savez(buf, allow_pickle=True, **arrays)
+        np.savez(buf, **cast("dict[str, Any]", arrays))  # array names only (mypy matches ** to allow_pickle too)
         return buf.getvalue()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compress_level) as zf:
         for name, value in arrays.items():

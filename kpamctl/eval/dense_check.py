@@ -157,8 +157,8 @@ def dense_check(
             if s.held:
                 obj = ObjectState(object_bodies, T_ee_object=traj.T_ee_object, hand_contact=True)
             else:
-                placed = place_pose is not None and s.t > place_pose[0]
-                obj = ObjectState(object_bodies, T_world_object=place_pose[1] if placed else None, hand_contact=s.contact)
+                placed = place_pose[1] if place_pose is not None and s.t > place_pose[0] else None
+                obj = ObjectState(object_bodies, T_world_object=placed, hand_contact=s.contact)
         for row in world.query(kin, obj, margin=min_clearance + report_margin):
             hand_object = row.a in world.hand_labels and row.b.startswith("object/")
             if hand_object and s.relaxed:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -52,7 +53,7 @@ def object_to_npz(obj: ObjectModel) -> bytes:
     if obj.observed_points is not None:
         arrays["observed_points"] = np.asarray(obj.observed_points, dtype=float).reshape(-1, 3)
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez_compressed(buf, **cast("dict[str, Any]", arrays))  # array names only (mypy matches ** to allow_pickle too)
     return buf.getvalue()
 
 

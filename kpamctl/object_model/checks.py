@@ -100,7 +100,7 @@ def _keypoints(fail: Fail, category: str, names: list[str], xyz: np.ndarray,
     return {n: xyz[i].copy() for i, n in enumerate(names)}
 
 
-def _check_keypoints(path: Path, category: str, names: list[str], xyz: np.ndarray) -> dict[str, np.ndarray]:
+def _check_keypoints(path: str | Path, category: str, names: list[str], xyz: np.ndarray) -> dict[str, np.ndarray]:
     """The keypoints of an ``object.npz``'s arrays (``category``, ``keypoint_names``,
     ``keypoints`` K×3 m), or InputError naming the file and the array."""
     fail = _npz_fail(Path(path))

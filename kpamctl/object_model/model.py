@@ -5,7 +5,7 @@ the check of an object against the task it is planned for, and the model of a pe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -59,7 +59,7 @@ def check_object_for_task(obj: ObjectModel, task: "TaskSpec") -> None:
     source = obj.source or "the object model"
     if obj.category != task.category:
         raise InputError(f"{source}: the object is a {obj.category}, but {task.file} ($.category) is a task for a {task.category}")
-    missing = [(name, f"$.keypoints[{i}]") for i, name in enumerate(task.keypoints) if name not in obj.keypoints]
+    missing: list[tuple[Any, str]] = [(name, f"$.keypoints[{i}]") for i, name in enumerate(task.keypoints) if name not in obj.keypoints]
     missing += [(term.params.get(f), f"{term.where}.{f}") for term in (*task.constraints, *task.costs)
                 for f in TERM_TYPES[term.type].keypoint_fields if term.params.get(f) not in obj.keypoints]
     if missing:

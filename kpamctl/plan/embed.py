@@ -83,6 +83,7 @@ def spec_for(traj, traj_path: str | Path = "trajectory", spec_path: str | Path |
         result = validate_spec_text(emb["spec_yaml"], f"{traj_path} (embedded spec)", file.parent)
         if not result.ok:
             raise SpecError(result.diagnostics)
+        assert result.document is not None
         return build_task(result.document.data, file)
     if not traj.spec:
         raise InputError(f"{traj_path}: the trajectory names no spec; pass --spec SPEC")
@@ -135,7 +136,7 @@ def _packed(grid: OccupancyGrid) -> dict[str, Any]:
         "shape": list(occ.shape),
         "origin": grid.origin.tolist(),
         "voxel_size": grid.voxel_size,
-        "bits": base64.b64encode(np.packbits(occ.ravel())).decode("ascii"),
+        "bits": base64.b64encode(np.packbits(occ.ravel()).tobytes()).decode("ascii"),
     }
 
 

@@ -108,7 +108,8 @@ def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: 
     motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found."""
     kin = robot.kinematics()
     obj = ObjectState(tuple(bodies))
-    roomy, tight = [], []
+    roomy: list[tuple[GraspCandidate, float]] = []
+    tight: list[tuple[GraspCandidate, float]] = []
     for cand in grasps:
         found = reachable_grasp(robot, cand, q_start)
         if found is None:

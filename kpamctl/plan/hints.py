@@ -319,6 +319,7 @@ def _required(problem: "TrajectoryProblem", kind: str, k: int, k2: int | None, p
     a, b = pair
     hand_object = a in problem.world.hand_labels and b.startswith("object/")
     if kind == "swept clearance":
+        assert k2 is not None  # a swept row's label names both knots of its segment
         if k == L.grasp_closed and a.startswith("object/"):
             return LEAVING_SUPPORT_MIN
         relaxed = (L.pregrasp <= k and k2 <= L.grasp) or (L.release <= k and k2 <= L.retreat)

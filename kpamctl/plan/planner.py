@@ -204,13 +204,13 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     ik_time = sqp_time = 0.0
     t = time.perf_counter()
     n_candidates = len(grasps)
-    grasps = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps, q_start=task.start_q)
+    ranked = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps, q_start=task.start_q)
     ik_time += time.perf_counter() - t
-    if not grasps:
+    if not ranked:
         report.times["ik"] = ik_time
         report.message = f"no grasp candidate is reachable: none of the {n_candidates} has an IK solution (is the object within the robot's reach?)"
         return PlanResult(None, report)
-    for rank, (cand, room) in enumerate(grasps[:max_grasps]):
+    for rank, (cand, room) in enumerate(ranked[:max_grasps]):
         if time.perf_counter() > deadline:
             report.message = "time limit reached"
             break
@@ -320,15 +320,15 @@ def _fill_residuals(report: PlanReport, problem: TrajectoryProblem, result: SQPR
         if residuals.get(label, 0.0) > tol and label not in report.violated:
             report.violated.append(label)
     report.residuals = residuals
-    rows = []
+    near: list[tuple[float, str, str, int]] = []
     placed = problem.place_knot().T_world_object
     for k in range(1, problem.layout.n_knots):
         if k in (problem.layout.grasp_closed, problem.layout.release):
             continue
         obj = problem.object_state(k, placed)
-        rows += [(r.distance, r.a, r.b, k) for r in problem.world.query(problem._kins[k], obj, margin=problem.margin)]
-    if rows:
-        d, a, b, k = min(rows)
+        near += [(r.distance, r.a, r.b, k) for r in problem.world.query(problem._kins[k], obj, margin=problem.margin)]
+    if near:
+        d, a, b, k = min(near)
         report.min_clearance = {"distance": round(d, 6), "pair": [a, b], "knot": k}
 
 

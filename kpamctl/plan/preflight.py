@@ -314,12 +314,12 @@ def reach_sphere(robot: RobotModel) -> Reach:
     rng = np.random.default_rng(0)
     samples = [np.zeros(robot.nq)] + [rng.uniform(robot.lower, robot.upper) for _ in range(6)]
     kin = robot.kinematics()
-    origins, tool = [], None
+    per_sample, tool = [], None
     for q in samples:
         kin.update(q, jacobians=False)
-        origins.append(np.array([kin.frame_position(f) for f in frames]))
+        per_sample.append(np.array([kin.frame_position(f) for f in frames]))
         tool = kin.frame_position(robot.ee_frame_id) if tool is None else tool
-    origins = np.array(origins)
+    origins = np.array(per_sample)
     fixed = [i for i in range(len(frames)) if np.ptp(origins[:, i], axis=0).max() < 1e-9]
     first = max(fixed) if fixed else 0
     chain = np.concatenate([origins[0, first:], np.asarray(tool)[None]])

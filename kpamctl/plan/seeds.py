@@ -30,8 +30,8 @@ from kpamctl.limits import MAX_KNOTS
 # ------------------------------------------------------------------------------ seed files
 
 
-def load_seed_trajectory(path: str | Path, joint_names: Sequence[str], lower: Sequence[float] | None = None,
-                         upper: Sequence[float] | None = None) -> np.ndarray:
+def load_seed_trajectory(path: str | Path, joint_names: Sequence[str], lower: Sequence[float] | np.ndarray | None = None,
+                         upper: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
     """Joint rows (m × nq, rad) from a trajectory.json, a JSON list of rows, or a CSV; with
     ``lower``/``upper`` (rad) every value within those joint limits (JOINT_LIMIT_TOL, then clipped).
 
@@ -196,7 +196,7 @@ def restart_path(path: np.ndarray, free: Sequence[range], restart: int, lower: n
         if not inner:
             continue
         shape = np.sin(np.pi * np.arange(1, len(inner) + 1) / (len(inner) + 1))
-        amp = rng.uniform(-RESTART_BUMP, RESTART_BUMP, size=out.shape[1])
+        amp = rng.uniform(-RESTART_BUMP, RESTART_BUMP, size=int(out.shape[1]))
         out[inner] += shape[:, None] * amp[None, :]
     return np.clip(out, lower, upper)
 
@@ -246,12 +246,12 @@ class PlanControl:
 
     def wants(self, rank: int, route: str) -> bool:
         """Whether to run this attempt (replay: only the recorded ones)."""
-        return not self.replaying or any(a.grasp == rank and a.route == route for a in self.replay)
+        return self.replay is None or any(a.grasp == rank and a.route == route for a in self.replay)
 
     def profile(self, rank: int, route: str, profile: dict[str, Any]) -> dict[str, Any]:
         """The solver profile for this attempt: as given, or in replay with no time limit and
         exactly the recorded number of iterations."""
-        if not self.replaying:
+        if self.replay is None:
             return profile
         rec = next(a for a in self.replay if a.grasp == rank and a.route == route)
         return {**profile, "sqp": {**profile["sqp"], "max_iterations": rec.iterations, "time_limit_s": math.inf}}

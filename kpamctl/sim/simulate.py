@@ -261,7 +261,7 @@ def _run(model, data, scene: SimScene, sched: Schedule, obj: TrueObject, options
         if now >= next_sample:
             next_sample = now + options.sample_dt
             _sample(data, site, body, sched, watch, options, now, geoms)
-        if renderer is not None and now >= next_frame:
+        if renderer is not None and pictures is not None and now >= next_frame:  # set together
             next_frame = now + 1.0 / options.fps
             renderer.update_scene(data, camera=cam)
             pictures.append(renderer.render().copy())
@@ -318,7 +318,7 @@ def _judge(task: TaskSpec, robot: RobotModel, traj: Trajectory, sched: Schedule,
     collision_t = watch.first_collision[0] if watch.first_collision else None
     hanging = target is not None and target.kind == "rack"  # a hanging object may still swing
     problems: list[str] = []
-    if collision_t is not None:
+    if watch.first_collision is not None:
         t_c, a, b, phase = watch.first_collision
         problems.append(f"collision: {a} touched {b} at t={t_c:.2f} s ({phase})")
     if not on_target:

@@ -81,6 +81,7 @@ def _contacts(data, geoms: _Geoms, sched: Schedule, watch: _Watch, now: float) -
     codes_all = mover[keep] * geoms.n + fixed[keep]
     depth = -np.asarray(c.dist[:n])[keep]
     lo, hi = codes_all.min(), codes_all.max()
+    deepest_of: list[float] | np.ndarray
     if lo == hi:  # the usual case: one pair (the object on its support)
         codes, deepest_of = [int(lo)], [float(depth.max())]
     else:

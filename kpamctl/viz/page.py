@@ -117,7 +117,8 @@ def build_figure(s: PlanScene, title: str | None = None):
     import plotly.graph_objects as go
 
     traces: list = []
-    smooth, pieces = [], []  # trace indices the toggle shows in its "smooth" / "pieces" states
+    smooth: list[int] = []  # trace indices the toggle shows in its "smooth" / "pieces" states
+    pieces: list[int] = []
 
     def add(trace, role: str = "") -> int:
         traces.append(trace)
@@ -143,8 +144,7 @@ def build_figure(s: PlanScene, title: str | None = None):
             seg = np.array([T[:3, 3], T[:3, 3] + 0.06 * T[:3, axis]])
             add(go.Scatter3d(mode="lines", name=f"grasp frame (knot {s.grasp_knot})", legendgroup="grasp", showlegend=axis == 0,
                              line={"color": color, "width": 6}, hoverinfo="name", **_xyz(seg)))
-    if s.clearance is not None:
-        c = s.clearance
+    if (c := s.clearance) is not None:
         text = f"min clearance {1000 * c.distance:.1f} mm at knot {c.knot}: {c.a} vs {c.b}"
         add(go.Scatter3d(mode="lines+markers", name=f"min clearance {1000 * c.distance:.1f} mm (knot {c.knot})",
                          line={"color": COLORS["clearance"], "width": 5}, marker={"size": 4, "color": COLORS["clearance"]},

@@ -178,11 +178,11 @@ def _robot_meshes(traj: Trajectory, world) -> tuple[MovingMesh, MovingMesh]:
     kin = world.robot.kinematics()
     bodies = world.robot_bodies
     local = [shape_mesh(b.shape, b.support) for b in bodies]
-    poses = []
+    per_knot = []
     for knot in traj.knots:
         kin.update(knot.q, knot.gripper, jacobians=False)
-        poses.append(kin.piece_poses())
-    poses = np.array(poses)  # T×N×4×4
+        per_knot.append(kin.piece_poses())
+    poses = np.array(per_knot)  # T×N×4×4
     out = []
     for ids in ([i for i in range(len(bodies)) if i not in world.hand], sorted(world.hand)):
         mesh = merged(local[i] for i in ids)
@@ -291,7 +291,7 @@ def plan_scene(traj: Trajectory, source: str | Path = "") -> PlanScene:
     kp_local = obj_model.keypoints if obj_model is not None else traj.keypoints
     held = [k for k, m in enumerate(modes) if m == "held"]
     grasp_knot = held[0] if held else None
-    T_grasp = robot.frame_pose(traj.knots[grasp_knot].q, robot.ee_frame, traj.knots[grasp_knot].gripper) if held else None
+    T_grasp = robot.frame_pose(traj.knots[grasp_knot].q, robot.ee_frame, traj.knots[grasp_knot].gripper) if grasp_knot is not None else None
     place_knot = next((k for k, kn in enumerate(traj.knots) if kn.phase == "place"), None)
     observed = None
     emb_obj = (traj.embedded or {}).get("object") or {}
