@@ -23,10 +23,12 @@ demo: setup
 	$(KPAM) check out/demo/trajectory.json --truth examples/mug_in_box.truth.npz
 	@echo "demo outputs: out/demo/trajectory.json (judged above against examples/mug_in_box.truth.npz), out/demo/plan.html (open it in a browser)"
 
-# Lint and layer contracts (pyproject.toml, [tool.ruff] and [tool.importlinter]): no import points up a layer.
+# Lint, layer contracts and types (pyproject.toml, [tool.ruff], [tool.importlinter] and [tool.mypy]):
+# no import points up a layer; mypy checks the package's annotations.
 lint: setup
 	$(VENV)/bin/ruff check kpamctl
 	$(VENV)/bin/lint-imports
+	$(VENV)/bin/mypy kpamctl
 
 test: setup lint
 	$(PY) -m pytest -q
