@@ -45,6 +45,7 @@ import numpy as np
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
 from kpamctl.geometry.meshing import sample_surface
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.perception.metrics import CHAMFER_SAMPLES, chamfer_l1, error_stats, iou
 from kpamctl.perception.observation import voxel_centres
 from kpamctl.perception.progress import ProgressBar
@@ -59,8 +60,8 @@ def _inside(vertices: np.ndarray, triangles: np.ndarray, points: np.ndarray) -> 
     import open3d as o3d
 
     scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
-    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
+    scene.add_triangles(o3d_tensor(vertices.astype(np.float32)), o3d_tensor(triangles.astype(np.uint32)))
+    return scene.compute_occupancy(o3d_tensor(points.astype(np.float32)), nthreads=1).numpy() > 0.5
 
 
 def _surface(vertices: np.ndarray, triangles: np.ndarray, seed: int) -> np.ndarray:
@@ -75,7 +76,7 @@ def _points_sample(points: np.ndarray, seed: int) -> np.ndarray:
 
 def eval_perception(
     category: str,
-    instances: int,
+    instances: int | None,
     *,
     seed_offset: int = 0,
     weights_dir: str | os.PathLike[str] | None = None,
@@ -96,7 +97,7 @@ def eval_perception(
     instances come from (:data:`kpamctl.synth.instance.WORLDS`).
     """
     from kpamctl.errors import KpamError
-    from kpamctl.eval.mesh_set import mesh_trials, scan_meshes
+    from kpamctl.eval.mesh_set import MeshTrial, mesh_trials, scan_meshes
     from kpamctl.perception.perceive import perceive
     from kpamctl.eval.template import fit_template, template_instance
     from kpamctl.perception.weights import read_metadata
@@ -111,10 +112,12 @@ def eval_perception(
         raise InputError(f"instances must be ≥ 1, got {instances}")
     for kind in ("keypoints", "completion"):
         read_metadata(weights_dir, category, kind)  # fail before rendering anything
+    jobs: list[tuple[int, MeshTrial | None]]
     if meshes is not None:  # the whole folder is checked before any frame is rendered
         folder_meshes = scan_meshes(meshes, category)
         jobs = [(m.seed, m) for m in mesh_trials(folder_meshes, placements)]
     else:
+        assert instances is not None  # exactly one of the two, checked above
         seeds = split_seeds("test", instances, seed_offset)
         jobs = [(s, None) for s in seeds]
     unusable: list[dict[str, Any]] = []

@@ -20,13 +20,20 @@ import importlib
 import json
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
 from kpamctl.category import CATEGORIES
 from kpamctl.errors import InputError
+from kpamctl.geometry.o3d_tensor import o3d_tensor
 from kpamctl.synth.mesh_utils import Mesh, transform_points
+
+
+def rgb_triple(values: Iterable[float]) -> tuple[float, float, float]:
+    """An RGB colour's three components (in [0, 1]; from colorsys or numpy) as Python floats."""
+    r, g, b = (float(v) for v in values)
+    return r, g, b
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +76,8 @@ def raycasting_scene_of(mesh: Mesh) -> Any:
 
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
-        o3d.core.Tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
+        o3d_tensor(np.ascontiguousarray(mesh.vertices, dtype=np.float32)),
+        o3d_tensor(np.ascontiguousarray(mesh.triangles, dtype=np.uint32)),
     )
     return scene
 
@@ -151,8 +158,6 @@ def _occupancy(
     supersample: int,
     nthreads: int,
 ) -> np.ndarray:
-    import open3d as o3d
-
     shape = (n, n, n) if isinstance(n, (int, np.integer)) else tuple(int(v) for v in n)
     origin = np.asarray(origin, dtype=np.float64)
     T = np.eye(4) if T_object_grid is None else np.asarray(T_object_grid, dtype=np.float64)
@@ -162,12 +167,12 @@ def _occupancy(
     lo = np.clip(np.floor((local.min(axis=0) - origin) / voxel_size).astype(int), 0, shape)
     hi = np.clip(np.ceil((local.max(axis=0) - origin) / voxel_size).astype(int), 0, shape)
     occ = np.zeros(shape, dtype=bool)
-    sub = tuple(int(b - a) for a, b in zip(lo, hi))
+    sub = (int(hi[0] - lo[0]), int(hi[1] - lo[1]), int(hi[2] - lo[2]))
     if min(sub) <= 0:
         return occ
     pts = transform_points(T, grid_points(origin + lo * voxel_size, voxel_size, sub, supersample))
     scene = instance.raycasting_scene(which)
-    inside = scene.compute_occupancy(o3d.core.Tensor(pts.astype(np.float32)), nthreads=nthreads).numpy() > 0.5
+    inside = scene.compute_occupancy(o3d_tensor(pts.astype(np.float32)), nthreads=nthreads).numpy() > 0.5
     frac = inside.reshape(-1, supersample**3).mean(axis=1)
     occ[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = (frac >= 0.5).reshape(sub)
     return occ
