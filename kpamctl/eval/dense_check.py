@@ -203,6 +203,8 @@ def path_checks(world: CollisionWorld, traj: Trajectory, states: list[_State], t
     from kpamctl.plan.held import HeldKnot
     from kpamctl.terms import TERM_TYPES
 
+    if traj.T_ee_object is None:
+        return {}
     lifts = [k.t for k in traj.knots if k.phase == "lift"]
     t0 = lifts[-1] if lifts else 0.0
     t1 = next((k.t for k in traj.knots if k.phase == "preplace"), float("inf"))

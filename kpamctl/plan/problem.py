@@ -301,8 +301,8 @@ class TrajectoryProblem:
         for k in L.transfer_knots() if self.path_terms else ():
             held = HeldKnot(self._kins[k], self.task, self.grasp.T_ee_object, self.keypoints, self.hull)
             for term in self.path_terms:
-                rows = term.evaluate(held)
-                ineq.add(rows.values + PATH_BUFFER, [(self.block[k], rows.jac)], f"{term.label}|knot {k}")
+                path_rows = term.evaluate(held)
+                ineq.add(path_rows.values + PATH_BUFFER, [(self.block[k], path_rows.jac)], f"{term.label}|knot {k}")
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
             kin = self._kins[k]
