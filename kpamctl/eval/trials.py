@@ -140,6 +140,10 @@ def judge_trajectory(traj_path: Path, spec_path: str, truth_path: Path) -> tuple
     details["margin_shortfalls"] += [f"place term {label}" for label, ok in report.place.items() if not ok and label.startswith("clearance")]
     if missed:
         return "execution failure", "target missed: " + ", ".join(missed), details
+    details["path"] = {label: {"worst": round(p.value, 6), "unit": p.unit, "holds": p.holds} for label, p in report.path.items()}
+    broken = [f"{label} (worst {p.value:.1f}{'°' if p.unit == 'deg' else ' ' + p.unit})" for label, p in report.path.items() if not p.holds]
+    if broken:
+        return "execution failure", "path constraint violated: " + ", ".join(broken), details
     return "success", "", details
 
 
