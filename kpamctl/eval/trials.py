@@ -64,6 +64,20 @@ def _task(spec_path: str):
     return _TASKS[spec_path]
 
 
+ORACLE_TIME_LIMIT_S = 60.0
+"""Seconds the oracle may plan for (the spec's profile allows 8): it asks whether the task can be
+done on the true object, which the true mesh's many convex pieces make slower to answer, not how
+fast."""
+
+
+def _unhurried(task):
+    """``task`` with its plan time limit raised to ORACLE_TIME_LIMIT_S."""
+    import dataclasses
+
+    limit = max(float(task.profile["sqp"].get("time_limit_s", 0.0)), ORACLE_TIME_LIMIT_S)
+    return dataclasses.replace(task, profile={**task.profile, "sqp": {**task.profile["sqp"], "time_limit_s": limit}})
+
+
 def _trial_file(out_dir: Path, geometry: str, key: int | str) -> Path:
     return out_dir / "trials" / geometry / f"{key}.json"
 
@@ -215,6 +229,8 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         try:
             if g == "completion":  # kPAM-SC as `kpamctl plan --rgbd` runs it, the confident shape included
                 planned = plan_perceived(perception, lambda o: plan(task, o), obj=obj).result
+            elif g == ORACLE:  # an upper bound: the wall clock of this machine's load does not bound it
+                planned = plan(_unhurried(task), obj)
             else:
                 planned = plan(task, obj)
         except KpamError as exc:  # a pre-flight check refused this object model (exit 4 in `plan`)
