@@ -28,6 +28,10 @@ files ``trials/<geometry>/<NAME>-<i>.json``. Each mesh comes in through the mesh
 trial; its repair report is kept in the trial record, and a mesh the intake (or the scene) refuses
 is that trial's outcome ``unusable mesh``, with the refusal as the reason. results.md then has a
 per-mesh table.
+
+Why one module: a trial is run, judged, recorded and resumed here, and the campaign loop that
+schedules them needs the same configuration and file keys; summaries and records are their own
+modules.
 """
 
 from __future__ import annotations

@@ -15,6 +15,9 @@ The Jacobian splits between the two knots by where the witness point lies on the
 Which pairs count: robot vs scene; robot vs object (without the hand while it may touch the
 object: at the grasp and while held); held object vs scene; robot self-collision pairs (the
 robot's filter). Units: metres, radians.
+
+Why one module: CollisionWorld and the row types it returns: the knot query, the swept query and
+their Jacobians share the labelled bodies, the broad phase and the placed object's cache.
 """
 
 from __future__ import annotations

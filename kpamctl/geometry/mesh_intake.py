@@ -35,6 +35,9 @@ last check) in :mod:`kpamctl.geometry.mesh_solid`; this module runs the steps an
 Libraries: trimesh (welding, face filters, components, normals, sampling), open3d (reading, hole
 filling, ray-cast signed distance), libigl (generalised winding number) and manifold3d (manifold
 solids, unions, level-set remeshing).
+
+Why one module: the one door for user meshes: each repair step reads the previous one's result and
+adds to one report, which is what the module is for.
 """
 
 from __future__ import annotations

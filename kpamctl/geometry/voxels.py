@@ -12,6 +12,9 @@ voxels whose centres lie within ``r`` voxels of an occupied voxel centre, for r 
 ``max_inflation_voxels``. The union of the pieces then stays inside the occupied region dilated by
 ``r · voxel_size`` metres: collision checks against it are conservative by at most that distance
 and never miss an occupied voxel.
+
+Why one module: the occupancy grid and its cover by convex boxes: the greedy cover, its inflation
+schedule and the budgeted variants share the run-length tables.
 """
 
 from __future__ import annotations

@@ -41,6 +41,9 @@ The evaluation of one tool frame, its constants and the ranking cost are in
 :mod:`kpamctl.grasp.antipodal_frame`; sampling, approaches, suppression, the scene and IK are here.
 
 Units: metres, radians; world frame.
+
+Why one module: sampling, suppression, the scene check and IK of antipodal grasps work on one
+sampling context; the evaluation of one tool frame and its constants are in antipodal_frame.
 """
 
 from __future__ import annotations

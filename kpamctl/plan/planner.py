@@ -4,6 +4,10 @@ compile (robot, scene, layout) → grasp candidates → for each: IK for the gra
 lines, the place knot (kPAM keypoint optimisation over the joints), IK for the place lines, a
 joint-space interpolation as the initial path → the full SQP → TOPP-RA timing. The first grasp
 whose SQP ends feasible gives the plan; otherwise the report says which terms stayed violated.
+
+Why one module: the plan loop (grasps, twins, routes, deadline, replay control) and the result it
+reports are one function's state; grasp choice, place, seeds, hints and timing are their own
+modules.
 """
 
 from __future__ import annotations

@@ -14,6 +14,9 @@ guesses: a check fires only when no plan can exist, so a feasible task never sto
 - ``reach``: a place target beyond the robot's reach for every grasp.
 
 Units: metres and radians.
+
+Why one module: the pre-flight checks run in one order on one compiled task and share its
+measurements (reach sphere, container fit); the carry's start check is already its own module.
 """
 
 from __future__ import annotations

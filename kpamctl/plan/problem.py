@@ -7,6 +7,9 @@ spec's costs at the place knot. Constraints: joint limits and a per-segment join
 constraints; clearance ≥ δ at every knot and swept between knots, with the object resting before
 the grasp, attached to the gripper from the grasp to the place knot, and resting where it was put
 after the release.
+
+Why one module: one class, TrajectoryProblem, whose linearisation builds every row of the SQP from
+shared per-knot kinematics; the place problem and the held-object knot are their own modules.
 """
 
 from __future__ import annotations

@@ -4,6 +4,9 @@ Knots carry time (s), joint positions (rad), gripper opening (m) and the phase o
 sequence: approach → grasp → lift → transfer → preplace → place → release → retreat. The object is
 at rest before the grasp knot, attached to the tool frame (``T_ee_object``) from the grasp knot to
 the place knot, and at rest again where it was placed from the release knot on.
+
+Why one module: the trajectory's dataclasses and their one reader, whose located error messages
+(file, line, column) need the JSON offsets computed in the same pass.
 """
 
 from __future__ import annotations

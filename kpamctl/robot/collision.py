@@ -9,6 +9,9 @@ sphere of the same radius at both ends (how a capsule is written in URDF) is fus
 
 Units: metres. Poses are 4×4 homogeneous ``numpy`` arrays ``T_a_b`` mapping points in frame ``b``
 to frame ``a``.
+
+Why one module: the URDF's collision elements are read, resolved, fused into capsules and hulled in
+one pass per link, with the located errors of one reader.
 """
 
 from __future__ import annotations

@@ -23,6 +23,10 @@ published parameters of the KUKA LBR iiwa 14 R820 (axis spacing 0.360/0.420/0.40
 7 R800, LBR iiwa 14 R820 Specification", section "Axis data") and of the Weiss Robotics / Schunk
 WSG 50-110 gripper (110 mm stroke, each finger 0–55 mm). Collision geometry, masses and inertias
 are plausible approximations, not manufacturer CAD.
+
+Why one module: one class, RobotModel, whose methods share the Pinocchio model, the gripper
+description and the collision pieces; the kinematics workspace is its own class in it because it
+caches the same frames.
 """
 
 from __future__ import annotations

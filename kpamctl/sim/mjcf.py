@@ -19,6 +19,10 @@ Geom names are ``robot/<link>/<piece>``, ``<scene object>/<primitive>`` and ``ob
 collision groups: robot × scene, robot × object, object × scene.
 
 Units: metres, radians, kilograms, newtons, seconds.
+
+Why one module: one MJCF document is written here — robot tree, scene, object, contacts and
+actuators refer to each other's names and defaults, so splitting it would pass the half-built
+document between modules.
 """
 
 from __future__ import annotations

@@ -9,6 +9,10 @@ bookkeeping is :mod:`kpamctl.sim.watch`).
 
 Headless: nothing is rendered unless pictures are asked for (``video``/``frames``), through EGL
 (``MUJOCO_GL=egl``, set here unless the caller chose a backend).
+
+Why one module: one simulation run — stepping, the grasp's bookkeeping, the release record and the
+judging of the outcome — reads one shared state of the MuJoCo data; the judge's term measurements
+are in sim/judge.
 """
 
 from __future__ import annotations

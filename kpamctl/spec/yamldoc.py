@@ -21,6 +21,9 @@ anything recurses or grows past it: the file's size (``max_bytes``), the nesting
 mappings (:data:`~kpamctl.limits.MAX_YAML_DEPTH`, aliases counted at their expanded depth), the
 number of values with aliases expanded (:data:`~kpamctl.limits.MAX_YAML_NODES`) and the number of
 alias uses (:data:`~kpamctl.limits.MAX_YAML_ALIASES`).
+
+Why one module: the composer-driven builder, its scalar resolution and its limits work on the same
+node stream with shared positions; the parts are private to the one public loader.
 """
 
 from __future__ import annotations

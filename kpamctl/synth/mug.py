@@ -1,19 +1,19 @@
-"""Procedural mugs: a body of revolution with a handle swept along a curve. World "classic": a
-linearly tapered body, C, D or ear handles; world "wide" adds body families, handle shapes, thick
-walls, facets and scan-like surfaces (:mod:`kpamctl.synth.mug_shapes`).
+"""Procedural mugs: a body of revolution with a handle swept along a curve. World "classic": a linearly
+tapered body, C, D or ear handles; "wide" adds families, handles, thick walls, facets, scan-like surfaces.
 
-Object frame: metres, z up, the base on z = 0, body axis on z, handle towards +x (in the x–z
-plane). The body profile is revolved over :data:`COLUMNS` angles; the handle tube starts and ends
-in rectangular holes cut into the outer wall's grid and shares their vertices, so the mug is one
-closed, consistently oriented genus-1 surface (no intersecting parts).
+Object frame: metres, z up, the base on z = 0, body axis on z, handle towards +x (in the x–z plane). The
+body profile is revolved over :data:`COLUMNS` angles; the handle tube starts and ends in rectangular holes
+cut into the outer wall's grid and shares their vertices: one closed, oriented genus-1 surface.
 
 Keypoints (object frame):
-
 - ``bottom_center`` = (0, 0, 0): centre of the outer base, on the axis, on the plane the mug
   stands on (also when the base has a recessed foot ring);
 - ``top_center`` = (0, 0, H): centre of the rim opening at the rim's top height H;
 - ``handle_center``: centroid of the handle's hole in the handle's mid-plane y = 0 — the region
   bounded by the inner edge of the handle tube and the body wall.
+
+Why one module: the builder of the stitched mesh shares the handle's centreline and holes with the
+parameters; the samplers and wall profiles are mug_families and mug_shapes.
 """
 
 from __future__ import annotations

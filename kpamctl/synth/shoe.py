@@ -25,6 +25,9 @@ Keypoints (object frame):
   edge behind the opening (a boot: the back of its shaft's top edge; with a heel tab: the
   counter's top edge in front of the tab, which rises behind it);
 - ``tongue``: the front of the collar opening at its top edge (where the tongue is).
+
+Why one module: the shoe's parameters and the builder that lofts its upper over the sole outline
+share the outline's geometry; the wide world's families and shape helpers are in shoe_shapes.
 """
 
 from __future__ import annotations

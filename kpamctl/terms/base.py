@@ -4,6 +4,9 @@ The schema fragment ``schemas/terms/<type>.schema.json`` fixes a term's structur
 declares which of its fields name keypoints, scene anchors or directions so that validation can
 check them against the rest of the spec. The maths of each term (value and Jacobian with respect to
 the joint configuration) lives in the same module.
+
+Why one module: the contract every term type implements: the Protocols it reads, the named results
+it returns and the base class's default hooks, in one place so a new term reads one file.
 """
 
 from __future__ import annotations
