@@ -152,7 +152,7 @@ def _check_replayable(bundle: Bundle, task) -> None:
     """What only the bundled spec can check: the seed has a value per joint of the robot, and no
     attempt records more SQP iterations than the solver profile allows (a replay runs exactly
     those)."""
-    from kpamctl.plan.planner import world_for
+    from kpamctl.plan.world import world_for
 
     joints = world_for(task)[0].joint_names
     if bundle.seed is not None and bundle.seed.shape[1] != len(joints):
@@ -221,7 +221,8 @@ def replay_bundle(path: str | Path, *, perception: bool = True) -> ReplayReport:
 
 def _replay_preflight(task, obj, seed, recorded: dict[str, Any], notes: list[str], percept: dict[str, Any]) -> ReplayReport:
     """Replay of a run a pre-flight check stopped: the same check must stop it with the same message."""
-    from kpamctl.plan.planner import plan, world_for
+    from kpamctl.plan.planner import plan
+    from kpamctl.plan.world import world_for
     from kpamctl.plan.preflight import check_start_limits
 
     want = recorded["error"]

@@ -21,9 +21,8 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from kpamctl.geometry.bodies import bodies_from_pieces
-from kpamctl.geometry.distance import CollisionWorld, ObjectState
+from kpamctl.geometry.distance import ObjectState
 from kpamctl.geometry.voxels import below_support, cap_cavities, near_points, pieces_within_budget
-from kpamctl.geometry.scene_bodies import scene_bodies
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
 from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
 from kpamctl.object_model import ObjectModel, check_object_for_task
@@ -37,12 +36,13 @@ from kpamctl.plan.preflight import run_preflight
 from kpamctl.plan.seeds import PlanControl, fit_seed, restart_path
 from kpamctl.plan.timing import check_timing, time_path
 from kpamctl.plan.trajectory import Knot, Trajectory
-from kpamctl.robot.model import RobotModel, load_robot
+from kpamctl.robot.model import RobotModel
 from kpamctl.spec.model import TaskSpec
 from kpamctl.terms import TERM_TYPES
 from kpamctl.plan.carry import CARRY_SAMPLES_PER_INTERVAL, CARRY_SLOWDOWNS, held_timing  # noqa: F401  (re-exported)
 from kpamctl.plan.grasp_choice import grasp_candidates, rank_by_finger_room, reachable_grasp  # noqa: F401
 from kpamctl.plan.initial_path import TRANSFER_RISE, initial_path, rrt_path  # noqa: F401
+from kpamctl.plan.world import PlanningWorld, world_for  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -114,22 +114,6 @@ def check_qp_backend(task: TaskSpec) -> None:
                          f"(available here: {', '.join(sorted(qpsolvers.available_solvers))}; pip install the backend's package)")
 
 
-_WORLDS: dict[tuple, tuple] = {}
-
-
-def world_for(task: TaskSpec) -> tuple[RobotModel, CollisionWorld]:
-    """The task's robot and collision world, built once per spec (a planner serving many objects
-    in one scene reuses them; the entry keeps the scene alive, so its id cannot be reused)."""
-    key = (str(task.file), id(task.scene), task.robot)
-    hit = _WORLDS.get(key)
-    if hit is None:
-        robot = load_robot(task.robot)
-        if len(_WORLDS) > 16:
-            _WORLDS.clear()
-        hit = _WORLDS[key] = (robot, CollisionWorld(robot, scene_bodies(task)), task.scene)
-    return hit[0], hit[1]
-
-
 def object_hull(obj: ObjectModel) -> np.ndarray:
     """Vertices of the convex hull of the object's pieces (world at perception, m)."""
     pts = np.vstack([p.hull_vertices for p in obj.pieces])
@@ -180,19 +164,21 @@ def planning_bodies(obj: ObjectModel, task: TaskSpec | None = None) -> tuple[tup
 
 
 def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str | Path | None = None,
-         seed_path: np.ndarray | None = None, restart: int = 0, control: PlanControl | None = None) -> PlanResult:
+         seed_path: np.ndarray | None = None, restart: int = 0, control: PlanControl | None = None,
+         planning_world: PlanningWorld | None = None) -> PlanResult:
     """Plan for ``task`` with the object model ``obj``. An infeasible task gives a failed result
     with its named failures, except what the pre-flight checks prove infeasible before any
     optimisation: PreflightError (exit 4). ``seed_path``: joint rows (rad) tried first as the
     initial path (kpamctl.plan.seeds); ``restart`` ≥ 1: perturbed initial paths and RRT seed;
-    ``control``: records the SQP attempts, or replays recorded ones without the wall clock."""
+    ``control``: records the SQP attempts, or replays recorded ones without the wall clock;
+    ``planning_world``: the task's robot and collision world when the caller holds them (else built)."""
     check_qp_backend(task)
     check_object_for_task(obj, task)
     control = control if control is not None else PlanControl()
     report = PlanReport(restart=restart)
     t0 = time.perf_counter()
     deadline = control.deadline(t0 + float(task.profile["sqp"].get("time_limit_s", 60.0)))  # the whole plan's budget
-    robot, world = world_for(task)
+    robot, world = planning_world if planning_world is not None else world_for(task)
     layout = make_layout(task.knots)
     bodies, envelope = planning_bodies(obj, task)
     hull = object_hull(obj)

@@ -96,7 +96,7 @@ def check_start_limits(task: TaskSpec, robot: RobotModel) -> Preflight:
 
 def check_start(task: TaskSpec) -> Preflight:
     """:func:`check_start_limits` with the task's own robot: what ``plan`` runs before perception."""
-    from kpamctl.plan.planner import world_for
+    from kpamctl.plan.world import world_for
 
     return check_start_limits(task, world_for(task)[0])
 

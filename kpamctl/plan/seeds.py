@@ -120,7 +120,7 @@ def seed_rows(task, path: str | Path | None) -> np.ndarray | None:
     """``--seed-trajectory`` for ``task``'s robot (None without one), within its joint limits."""
     if path is None:
         return None
-    from kpamctl.plan.planner import world_for
+    from kpamctl.plan.world import world_for
 
     robot = world_for(task)[0]
     return load_seed_trajectory(path, robot.joint_names, robot.lower, robot.upper)
