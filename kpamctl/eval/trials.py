@@ -240,14 +240,14 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         except KpamError as exc:  # a pre-flight check refused this object model (exit 4 in `plan`)
             trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
             check = getattr(exc, "check", "")
-            trial.outcome = "grasp failure" if check in GRASP_CHECKS or (not check and "grasp" in str(exc)) else "planning failure"
+            trial.outcome = "grasp failure" if check in GRASP_CHECKS else "planning failure"
             trial.reason = f"pre-flight: {exc}"
             continue
         trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
         rep = planned.report
         trial.plan_status, trial.route, trial.violated = rep.status, rep.route, list(rep.violated)
         if planned.trajectory is None:
-            grasp_less = (rep.grasps_tried == 0 and "grasp" in rep.message) or "hold" in rep.violated
+            grasp_less = rep.no_grasp or "hold" in rep.violated
             trial.outcome = "grasp failure" if grasp_less else "planning failure"
             trial.reason = rep.message
             continue

@@ -71,6 +71,9 @@ class PlanReport:
     restarts: list[dict[str, Any]] = field(default_factory=list)
     control: dict[str, Any] = field(default_factory=dict)
     """The attempts made (grasp rank, route, iterations), which a replay repeats."""
+    no_grasp: bool = False
+    """Whether it stopped for want of a grasp (no candidate on the geometry, or none reachable):
+    a grasp failure in the paper's classes, where every other infeasible plan is a planning one."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -187,7 +190,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     task, report.notes = checked.task, checked.notes
     report.times["compile"] = time.perf_counter() - t0
     if not grasps:
-        report.message = "no grasp candidate on the object's geometry"
+        report.message, report.no_grasp = "no grasp candidate on the object's geometry", True
         return PlanResult(None, report)
     best_failure: tuple[SQPResult, TrajectoryProblem] | None = None
     best_place = None
@@ -199,6 +202,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     if not ranked:
         report.times["ik"] = ik_time
         report.message = f"no grasp candidate is reachable: none of the {n_candidates} has an IK solution (is the object within the robot's reach?)"
+        report.no_grasp = True
         return PlanResult(None, report)
     for rank, (cand, room) in enumerate(ranked[:max_grasps]):
         if time.perf_counter() > deadline:
