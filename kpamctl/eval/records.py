@@ -6,10 +6,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from kpamctl.outcomes import Outcome
 
-UNUSABLE = "unusable mesh"
+UNUSABLE = Outcome.UNUSABLE_MESH
 """Outcome of a real-mesh trial whose mesh the intake refused (or that no view of the scene shows)."""
-OUTCOMES = ("success", "grasp failure", "planning failure", "execution failure", UNUSABLE)
+OUTCOMES = tuple(Outcome)
 GRASP_CHECKS = ("grasp", "hold")
 """Pre-flight checks whose failure is a grasp failure (no grasp, or none that holds the object)."""
 TRIAL_VERSION = 5
@@ -50,7 +51,7 @@ class TrialResult:
 
     @property
     def success(self) -> bool:
-        return self.outcome == "success"
+        return self.outcome == Outcome.SUCCESS
 
 
 @dataclass

@@ -9,25 +9,26 @@ from typing import Any
 import numpy as np
 
 from kpamctl.eval.records import OUTCOMES, UNUSABLE, EvalSummary, TrialResult
+from kpamctl.outcomes import Outcome
 
 
 def summarise(trials: list[TrialResult]) -> dict[str, Any]:
     """Counts by outcome (and execution sub-class), success rate, perception error, median times."""
     n = len(trials)
     count = {o: sum(t.outcome == o for t in trials) for o in OUTCOMES}
-    collision = sum(t.outcome == "execution failure" and t.reason.startswith("collision") for t in trials)
+    collision = sum(t.outcome == Outcome.EXECUTION_FAILURE and t.reason.startswith("collision") for t in trials)
     errs = [v for t in trials for v in t.kp_err_mm.values()]
     plan_s = [t.times_s["plan"] for t in trials if "plan" in t.times_s]
     perceive_s = [t.times_s["perceive"] for t in trials if "perceive" in t.times_s]
     row: dict[str, Any] = {
         "trials": n,
-        "successes": count["success"],
-        "success_rate": count["success"] / n if n else 0.0,
-        "grasp_failures": count["grasp failure"],
-        "planning_failures": count["planning failure"],
-        "execution_failures": count["execution failure"],
+        "successes": count[Outcome.SUCCESS],
+        "success_rate": count[Outcome.SUCCESS] / n if n else 0.0,
+        "grasp_failures": count[Outcome.GRASP_FAILURE],
+        "planning_failures": count[Outcome.PLANNING_FAILURE],
+        "execution_failures": count[Outcome.EXECUTION_FAILURE],
         "collisions": collision,
-        "targets_missed": count["execution failure"] - collision,
+        "targets_missed": count[Outcome.EXECUTION_FAILURE] - collision,
         "unusable_meshes": count[UNUSABLE],
         "kp_mean_mm": float(np.mean(errs)) if errs else None,
         "perceive_median_s": statistics.median(perceive_s) if perceive_s else None,

@@ -49,6 +49,7 @@ import numpy as np
 from kpamctl.errors import InputError, KpamError
 from kpamctl.eval.mesh_set import MeshTrial
 from kpamctl.fileio import read_json, write_atomic
+from kpamctl.outcomes import Outcome
 from kpamctl.eval.records import (GRASP_CHECKS, OUTCOMES, TRIAL_VERSION, UNUSABLE, EvalSummary,  # noqa: F401  (re-exported)
                                   TrialResult)
 from kpamctl.eval.summary import (GEOMETRY_LABEL, disagreements, markdown, mesh_table, summarise,  # noqa: F401
@@ -143,26 +144,26 @@ def judge_trajectory(traj_path: Path, spec_path: str, truth_path: Path) -> tuple
 
         far = max(report.grasp.items(), key=lambda kv: kv[1])
         if far[1] > GRASP_TOUCH:
-            return "grasp failure", f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
+            return Outcome.GRASP_FAILURE, f"closed {far[0]} is {far[1] * 1000:.1f} mm from the true object", details
         angle = "no pad contact facing it" if details["grasp_angle_deg"] is None else f"{details['grasp_angle_deg']:.0f}° off antipodal"
-        return "grasp failure", f"pad contacts on the true surface: {angle} (friction cone {np.degrees(FRICTION_CONE):.1f}°)", details
+        return Outcome.GRASP_FAILURE, f"pad contacts on the true surface: {angle} (friction cone {np.degrees(FRICTION_CONE):.1f}°)", details
     collisions = [p for p in report.violations if not _margin_only(p)]
     details["margin_shortfalls"] = [f"{p.a} vs {p.b}: {p.distance * 1000:+.1f} mm (spec {p.required * 1000:.1f})"
                                     for p in report.violations if _margin_only(p)]
     if collisions:
         v = min(collisions, key=lambda p: p.distance - p.required)
-        return "execution failure", f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {(min(v.required, 0.0) if _true_object_pair(v) else v.required) * 1000:.1f})", details
+        return Outcome.EXECUTION_FAILURE, f"collision: {v.a} vs {v.b} at {v.distance * 1000:+.1f} mm (needs {(min(v.required, 0.0) if _true_object_pair(v) else v.required) * 1000:.1f})", details
     # a spec `clearance` term with the true object is judged by the dense check above (contact
     # fails it, a shortfall inside the margin does not); the other place terms by the true keypoints
     missed = [label for label, ok in report.place.items() if not ok and not label.startswith("clearance")]
     details["margin_shortfalls"] += [f"place term {label}" for label, ok in report.place.items() if not ok and label.startswith("clearance")]
     if missed:
-        return "execution failure", "target missed: " + ", ".join(missed), details
+        return Outcome.EXECUTION_FAILURE, "target missed: " + ", ".join(missed), details
     details["path"] = {label: {"worst": round(p.value, 6), "unit": p.unit, "holds": p.holds} for label, p in report.path.items()}
     broken = [f"{label} (worst {p.value:.1f}{'°' if p.unit == 'deg' else ' ' + p.unit})" for label, p in report.path.items() if not p.holds]
     if broken:
-        return "execution failure", "path constraint violated: " + ", ".join(broken), details
-    return "success", "", details
+        return Outcome.EXECUTION_FAILURE, "path constraint violated: " + ", ".join(broken), details
+    return Outcome.SUCCESS, "", details
 
 
 def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, physics: bool = False,
@@ -217,7 +218,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
                for i, n in enumerate(perception.keypoint_names)} if perception is not None else {})
     results: dict[str, TrialResult] = {g: r for g, r in done.items() if r is not None}
     for g in todo:
-        trial = TrialResult(seed, g, "planning failure", kp_err_mm={n: 0.0 for n in kp_err} if g == ORACLE else kp_err, config=config,
+        trial = TrialResult(seed, g, Outcome.PLANNING_FAILURE, kp_err_mm={n: 0.0 for n in kp_err} if g == ORACLE else kp_err, config=config,
                             times_s={"synth": round(synth_s, 4), "perceive": round(perceive_s, 4)}, family=family,
                             **mesh_fields)
         results[g] = trial
@@ -240,7 +241,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         except KpamError as exc:  # a pre-flight check refused this object model (exit 4 in `plan`)
             trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
             check = getattr(exc, "check", "")
-            trial.outcome = "grasp failure" if check in GRASP_CHECKS else "planning failure"
+            trial.outcome = Outcome.GRASP_FAILURE if check in GRASP_CHECKS else Outcome.PLANNING_FAILURE
             trial.reason = f"pre-flight: {exc}"
             continue
         trial.times_s["plan"] = round(time.perf_counter() - t0, 4)
@@ -248,7 +249,7 @@ def run_seed(spec_path: str, seed: int, geometries: list[str], out_dir: str, phy
         trial.plan_status, trial.route, trial.violated = rep.status, rep.route, list(rep.violated)
         if planned.trajectory is None:
             grasp_less = rep.no_grasp or "hold" in rep.violated
-            trial.outcome = "grasp failure" if grasp_less else "planning failure"
+            trial.outcome = Outcome.GRASP_FAILURE if grasp_less else Outcome.PLANNING_FAILURE
             trial.reason = rep.message
             continue
         traj_path = out / "trajectories" / g / f"{key}.json"

@@ -7,9 +7,11 @@ from typing import Any
 
 import numpy as np
 
-GRASP_FAILURE = "grasp failure"
+from kpamctl.outcomes import Outcome
+
+GRASP_FAILURE = Outcome.GRASP_FAILURE
 """The object slipped in the gripper beyond the limits, or the fingers missed it (paper, Table II)."""
-EXECUTION_FAILURE = "execution failure"
+EXECUTION_FAILURE = Outcome.EXECUTION_FAILURE
 """A collision with the scene, or the object did not end at its target (paper, Table II)."""
 
 FAILURE_MODES = {
@@ -129,7 +131,7 @@ class SimulationResult:
 
     def summary(self) -> str:
         """The one-line verdict that ends ``kpamctl simulate``'s text output."""
-        verdict = "success" if self.success else self.failure
+        verdict = Outcome.SUCCESS if self.success else self.failure
         return (f"physics={verdict} on_target={str(self.on_target).lower()} slip_m={self.slip_m:.4f} "
                 f"slip_deg={np.degrees(self.slip_rad):.2f} collision={str(self.collision).lower()} "
                 f"wall_s={self.wall_time_s:.2f}")
