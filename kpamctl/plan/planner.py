@@ -127,6 +127,13 @@ ENVELOPE_PIECES = 32
 ENVELOPE_INFLATION_VOXELS = 1.5
 
 
+GRIP_DWELL_S = 0.5
+"""Seconds the trajectory rests at the grasp and at the place knot while the fingers close or open."""
+TIGHT_ROOM_SPARE = 0.001
+TIGHT_ROOM_MIN = 0.0005
+"""Metres: a grasp whose open hand has less than HAND_OBJECT_MIN of room to the object is planned
+with its room less TIGHT_ROOM_SPARE as the hand–object clearance on the straight lines, and at
+least TIGHT_ROOM_MIN."""
 THREAD_EXACT_RADIUS = 0.03
 """Metres: around a threaded keypoint (see :func:`threaded_keypoints`) the envelope keeps its exact
 cover — the handle loop and the wall beside it, which a peg through the loop passes within a few
@@ -217,7 +224,7 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         for T_grasp in (cand.T_world_ee, cand.T_world_ee @ FLIP_ABOUT_APPROACH):
             grasp = Grasp(T_grasp, cand.width, cand.open_width)
             problem = TrajectoryProblem(task, robot, world, layout, grasp, bodies, obj.keypoints, hull, envelope=envelope,
-                                        hand_object_min=min(HAND_OBJECT_MIN, max(room - 0.001, 0.0005)),
+                                        hand_object_min=min(HAND_OBJECT_MIN, max(room - TIGHT_ROOM_SPARE, TIGHT_ROOM_MIN)),
                                         keypoint_errors=obj.expected_error)
             placed = solve_place(task, robot, world, grasp.T_world_ee, bodies, obj.keypoints, hull, task.start_q, envelope=envelope,
                                  keypoint_errors=obj.expected_error)
@@ -330,7 +337,7 @@ def _success(task: TaskSpec, robot: RobotModel, problem: TrajectoryProblem, resu
     _fill_residuals(report, problem, result)
     t = time.perf_counter()
     path = problem.full_path(result.x)
-    dwell = {problem.layout.grasp: 0.5, problem.layout.place: 0.5}
+    dwell = {problem.layout.grasp: GRIP_DWELL_S, problem.layout.place: GRIP_DWELL_S}
     timed = time_path(path, robot.velocity_limits, dwell=dwell)
     timing = check_timing(timed, robot.joint_names)
     report.times["timing"] = time.perf_counter() - t

@@ -53,6 +53,13 @@ BOUNCE_M = 0.02
 """m: a released object off its target that moved more than this while settling bounced or slid off."""
 LIFT_CLEAR_S = 0.1
 """The object has left its support once it has touched no scene geometry for this long (s)."""
+REST_LEVER_M = 0.1
+"""Metres: the object's angular speed counts as the speed of a point this far from its centre."""
+
+
+def _at_rest(v: np.ndarray, options: "SimOptions") -> bool:
+    """Whether the object's velocity ``v`` (linear m/s, angular rad/s) is below ``options.rest_speed``."""
+    return bool(np.linalg.norm(v[:3]) < options.rest_speed and REST_LEVER_M * np.linalg.norm(v[3:]) < options.rest_speed)
 
 
 @dataclass(frozen=True)
@@ -83,7 +90,10 @@ class SimOptions:
     """A scene object that touched the object within this long (s) before the end touches it at
     the end: a swinging object's contact comes and goes from step to step."""
     rest_speed: float = 0.005
-    """The object is at rest when its speed (m/s) and its angular speed × 0.1 m are below this."""
+    """The object is at rest when its speed (m/s) and its angular speed × REST_LEVER_M are below this."""
+    rest_hold_s: float = 0.2
+    """After the trajectory, the run ends once the object has been at rest this long (s) and the
+    least settling time has passed."""
     slip_limit_m: float = 0.01
     slip_limit_rad: float = math.radians(10.0)
     """A failed trial whose object slipped beyond either limit while carried (before any
@@ -271,9 +281,8 @@ def _run(model, data, scene: SimScene, sched: Schedule, obj: TrueObject, options
             pictures.append(renderer.render().copy())
         if now >= sched.duration:
             v = data.qvel[obj_v:obj_v + 6]
-            at_rest = np.linalg.norm(v[:3]) < options.rest_speed and 0.1 * np.linalg.norm(v[3:]) < options.rest_speed
-            rest_since = (rest_since if rest_since is not None else now) if at_rest else None
-            if rest_since is not None and now - rest_since >= 0.2 and now >= sched.duration + options.min_settle_s:
+            rest_since = (rest_since if rest_since is not None else now) if _at_rest(v, options) else None
+            if rest_since is not None and now - rest_since >= options.rest_hold_s and now >= sched.duration + options.min_settle_s:
                 break
             if now >= end:
                 break
@@ -314,7 +323,7 @@ def _judge(task: TaskSpec, robot: RobotModel, traj: Trajectory, sched: Schedule,
     on_target, why_not = at_target(task, target, obj.world_vertices(T_final), touching_scene)
     upright = all(e.holds for e in errors if e.judged)
     v = data.qvel[model.joint(scene.object_body).dofadr[0]:][:6]
-    settled = bool(np.linalg.norm(v[:3]) < options.rest_speed and 0.1 * np.linalg.norm(v[3:]) < options.rest_speed)
+    settled = _at_rest(v, options)
 
     touching = len(watch.fingers)
     grasped = touching >= min(2, len(scene.gripper.joints)) and watch.lift_off_t is not None
