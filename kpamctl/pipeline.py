@@ -40,7 +40,8 @@ def run_plan(spec: str | Path, *, object_file: Path | None = None, rgbd: Path | 
     the project's input errors (exit 3). ``command``: the options to record (a bundle keeps them)."""
     from kpamctl.object_model import from_perception, load_object
     from kpamctl.plan.preflight import check_start
-    from kpamctl.plan.seeds import plan_restarts, seed_rows
+    from kpamctl.plan.restarts import plan_restarts
+    from kpamctl.plan.seeds import seed_rows
     from kpamctl.spec.validate import load_task
 
     if (object_file is None) == (rgbd is None):

@@ -18,7 +18,8 @@ from kpamctl.object_model import object_from_npz, object_to_npz
 from kpamctl.errors import InputError
 from kpamctl.object_model import load_object, save_object_json
 from kpamctl.plan.planner import plan, world_for
-from kpamctl.plan.seeds import fit_seed, load_seed_trajectory, plan_restarts
+from kpamctl.plan.restarts import plan_restarts
+from kpamctl.plan.seeds import fit_seed, load_seed_trajectory
 from kpamctl.spec.validate import load_task
 from tests.conftest import REPO
 from tests.test_planner import mug_object
