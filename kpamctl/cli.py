@@ -104,6 +104,7 @@ app.command()(planning.view)
 app.command("eval")(data.eval_cmd)
 app.command()(planning.replay)
 app.command()(planning.simulate)
+app.command()(planning.export)
 
 
 def _report(exc: KpamError) -> None:

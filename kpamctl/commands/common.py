@@ -28,6 +28,7 @@ class SchemaName(str, Enum):
     solver = "solver"
     trajectory = "trajectory"
     object = "object"
+    ros_trajectory = "ros_trajectory"
 
 
 def _finite(value: float | None) -> float | None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from enum import Enum
 from pathlib import Path
 from typing import Annotated, NoReturn, Optional
 
@@ -218,3 +219,28 @@ def simulate(
             typer.echo(line)
     if not result.success:
         raise typer.Exit(ExitCode.INFEASIBLE)
+
+
+class ExportFormat(str, Enum):
+    ros = "ros"
+    csv = "csv"
+    npz = "npz"
+
+
+def export(
+    trajectory: Annotated[Path, typer.Argument(help="trajectory.json to export.", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="File to write (ros: .json, or .yaml/.yml for YAML).", show_default=False)],
+    format: Annotated[ExportFormat, typer.Option("--format", help="ros (JointTrajectory fields, the gripper as a second stream), csv (a row per knot) or npz (arrays).")] = ExportFormat.ros,
+    spec: Annotated[Optional[Path], typer.Option("--spec", help="Task spec (default: the one the trajectory embeds or names).")] = None,
+) -> None:
+    """Write a planned trajectory in a controller's form: ROS JointTrajectory fields, CSV or npz."""
+    from kpamctl.plan.embed import spec_for
+    from kpamctl.plan.export import export_trajectory
+    from kpamctl.plan.trajectory import check_robot_fit, load_trajectory
+    from kpamctl.robot.model import load_robot
+
+    traj = load_trajectory(trajectory)
+    robot = load_robot(spec_for(traj, trajectory, spec).robot)
+    check_robot_fit(traj, robot)
+    path = export_trajectory(traj, robot, format.value, output)
+    _echo(f"wrote {path} ({format.value}, {len(traj.knots)} knots, {len(traj.joint_names)} joints)")

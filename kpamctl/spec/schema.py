@@ -20,7 +20,7 @@ from kpamctl.errors import Diagnostic
 from kpamctl.resources import data_dir
 from kpamctl.spec.yamldoc import PathKey, YamlDocument
 
-SCHEMA_NAMES = ("task", "solver", "trajectory", "object")
+SCHEMA_NAMES = ("task", "solver", "trajectory", "object", "ros_trajectory")
 """The top-level schemas ``kpamctl schema`` can print."""
 
 _TYPE_WORDS = {
