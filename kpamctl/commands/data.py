@@ -178,3 +178,21 @@ def _objects_option(instances: int | None, meshes: Path | None, placements: int 
     if meshes is not None:
         return None, DEFAULT_PLACEMENTS if placements is None else placements
     return (default if instances is None else instances), DEFAULT_PLACEMENTS
+
+
+frame_app = typer.Typer(help="RGBD frames: convert a camera's capture into frame.npz.", no_args_is_help=True)
+
+
+@frame_app.command("import")
+def frame_import(
+    source: Annotated[Path, typer.Argument(help="A capture folder: rgb/color .png/.jpg, depth.png (16-bit), camera.json or BOP's scene_camera.json, optional mask.png.", show_default=False)],
+    output: Annotated[Path, typer.Option("-o", "--output", help="frame.npz to write.")] = Path("frame.npz"),
+    image_id: Annotated[Optional[str], typer.Option("--image-id", help="The image entry of a BOP scene_camera.json that holds several.")] = None,
+) -> None:
+    """Convert a capture folder into frame.npz (validated as any frame); every command taking --rgbd also takes the folder itself."""
+    from kpamctl.perception.capture import write_frame
+
+    frame = write_frame(source, output, image_id=image_id)
+    w, h = frame.size
+    typer.echo(f"wrote {output} ({w}×{h}, {int((frame.depth > 0).sum())} depth returns"
+               + (f", mask with instance {frame.instance}" if frame.mask is not None else "") + ")")

@@ -91,7 +91,8 @@ def _fail(path: Path, key: str, message: str) -> FrameError:
 
 
 def load_frame(path: str | os.PathLike[str]) -> Frame:
-    """Load and validate ``frame.npz``; :class:`FrameError` (exit 3) naming the file and the key.
+    """Load and validate ``frame.npz`` (or a capture folder: :mod:`kpamctl.perception.capture`);
+    :class:`FrameError` (exit 3) naming the file and the key.
 
     Checks: required keys; every array's declared size before it is read (at most
     MAX_FRAME_PIXELS pixels); shapes and dtypes; depth finite, ≥ 0, within MAX_COORDINATE_M and in
@@ -103,9 +104,20 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
     p = Path(path)
     if is_truth_path(p):
         raise FrameError(f"{p}: this is a ground-truth file; give the frame itself (…/frame.npz), not {TRUTH_SUFFIX}")
-    if not p.is_file():
+    if p.is_dir():  # a capture folder of images and a camera JSON (kpamctl.perception.capture)
+        from kpamctl.perception.capture import read_capture
+
+        data = read_capture(p)
+    elif not p.is_file():
         raise FrameError(f"{p}: frame file not found")
-    data = _read_arrays(p)
+    else:
+        data = _read_arrays(p)
+    return validate_arrays(p, data)
+
+
+def validate_arrays(p: Path, data: dict[str, np.ndarray]) -> Frame:
+    """The :class:`Frame` of a frame's arrays read from ``p`` (a file or a capture folder), checked
+    as :func:`load_frame` says."""
     for key in REQUIRED_KEYS:
         if key not in data:
             raise _fail(p, key, f"missing; a frame needs {', '.join(REQUIRED_KEYS)} (and optionally mask + instance)")
