@@ -105,6 +105,7 @@ app.command("eval")(data.eval_cmd)
 app.command()(planning.replay)
 app.command()(planning.simulate)
 app.command()(planning.export)
+app.command()(planning.serve)
 app.add_typer(data.frame_app, name="frame")
 
 

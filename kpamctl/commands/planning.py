@@ -244,3 +244,21 @@ def export(
     check_robot_fit(traj, robot)
     path = export_trajectory(traj, robot, format.value, output)
     _echo(f"wrote {path} ({format.value}, {len(traj.knots)} knots, {len(traj.joint_names)} joints)")
+
+
+def serve(
+    port: Annotated[int, typer.Option("--port", min=1, max=65535, help="TCP port on localhost.")] = 8765,
+    host: Annotated[str, typer.Option("--host", help="Address to listen on (localhost by default: the service reads the server's files).")] = "127.0.0.1",
+) -> None:
+    """Serve plan requests over HTTP/JSON with the models loaded once (POST /plan, GET /health); see docs/service.md."""
+    from kpamctl.service import PlanServer, warm_up
+
+    loaded = warm_up()
+    server = PlanServer(port, host, log=lambda line: _echo(line, err=True))
+    _echo(f"serving on http://{host}:{server.server_address[1]} (models loaded: {', '.join(loaded) or 'none'}); Ctrl-C stops", err=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
