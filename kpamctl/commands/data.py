@@ -185,14 +185,20 @@ frame_app = typer.Typer(help="RGBD frames: convert a camera's capture into frame
 
 @frame_app.command("import")
 def frame_import(
-    source: Annotated[Path, typer.Argument(help="A capture folder: rgb/color .png/.jpg, depth.png (16-bit), camera.json or BOP's scene_camera.json, optional mask.png.", show_default=False)],
+    source: Annotated[Path, typer.Argument(help="A capture folder (rgb/color .png/.jpg, depth.png, camera.json or BOP's scene_camera.json, optional mask.png) or a ROS 2 bag folder.", show_default=False)],
     output: Annotated[Path, typer.Option("-o", "--output", help="frame.npz to write.")] = Path("frame.npz"),
     image_id: Annotated[Optional[str], typer.Option("--image-id", help="The image entry of a BOP scene_camera.json that holds several.")] = None,
+    pose: Annotated[Optional[Path], typer.Option("--pose", help='JSON {"T_world_camera": [16 numbers, row-major]}: the camera in the robot\'s world (a bag needs it).')] = None,
+    color_topic: Annotated[Optional[str], typer.Option("--color-topic", help="Bag: the colour Image topic (default: the only one).")] = None,
+    depth_topic: Annotated[Optional[str], typer.Option("--depth-topic", help="Bag: the depth Image topic, 16UC1 mm or 32FC1 m (default: the only one).")] = None,
+    info_topic: Annotated[Optional[str], typer.Option("--info-topic", help="Bag: the CameraInfo topic (default: the only one).")] = None,
+    time_ns: Annotated[Optional[int], typer.Option("--time", min=0, help="Bag: the first depth message at or after this time (ns, the bag's clock; default: the first).")] = None,
 ) -> None:
-    """Convert a capture folder into frame.npz (validated as any frame); every command taking --rgbd also takes the folder itself."""
+    """Convert a capture folder or a ROS 2 bag into frame.npz (validated as any frame); --rgbd also takes a capture folder itself."""
     from kpamctl.perception.capture import write_frame
 
-    frame = write_frame(source, output, image_id=image_id)
+    frame = write_frame(source, output, image_id=image_id, pose=pose, color_topic=color_topic, depth_topic=depth_topic,
+                        info_topic=info_topic, time_ns=time_ns)
     w, h = frame.size
     typer.echo(f"wrote {output} ({w}×{h}, {int((frame.depth > 0).sum())} depth returns"
                + (f", mask with instance {frame.instance}" if frame.mask is not None else "") + ")")

@@ -189,20 +189,41 @@ def read_capture(folder: str | Path, image_id: str | None = None) -> dict[str, n
     return out
 
 
-def write_frame(folder: str | Path, out: str | Path, image_id: str | None = None):
-    """Read the capture ``folder``, validate it as a frame and write it as ``out`` (frame.npz);
-    the validated :class:`kpamctl.perception.frame.Frame`."""
+def read_pose_file(path: str | Path) -> np.ndarray:
+    """A camera pose file: JSON ``{"T_world_camera": [16 numbers, row-major]}`` (or the 4×4 rows)."""
+    p = Path(path)
+    data = _read_json(p)
+    value = data.get("T_world_camera") if isinstance(data, dict) else data
+    return _numbers(p, "T_world_camera", value, 16).reshape(4, 4)
+
+
+def write_frame(source: str | Path, out: str | Path, *, image_id: str | None = None, pose: str | Path | None = None,
+                color_topic: str | None = None, depth_topic: str | None = None, info_topic: str | None = None,
+                time_ns: int | None = None):
+    """Read the capture folder or ROS 2 bag ``source``, validate it as a frame and write it as
+    ``out`` (frame.npz); the validated :class:`kpamctl.perception.frame.Frame`. ``pose``: a pose
+    file (:func:`read_pose_file`), which a bag needs and which replaces a capture's own."""
     import io
 
     from kpamctl.fileio import write_atomic
     from kpamctl.perception.frame import validate_arrays
+    from kpamctl.perception.rosbag import is_bag, read_bag
 
-    d = Path(folder)
-    frame = validate_arrays(d, read_capture(d, image_id))
-    arrays = {"rgb": frame.rgb, "depth": frame.depth, "K": frame.K, "T_world_camera": frame.T_world_camera}
+    d = Path(source)
+    T = read_pose_file(pose) if pose is not None else None
+    if is_bag(d):
+        arrays = read_bag(d, T, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic, time_ns=time_ns)
+    elif d.is_dir():
+        arrays = read_capture(d, image_id)
+        if T is not None:
+            arrays["T_world_camera"] = T
+    else:
+        raise FrameError(f"{d}: neither a capture folder nor a ROS 2 bag (a folder with metadata.yaml)")
+    frame = validate_arrays(d, arrays)
+    out_arrays = {"rgb": frame.rgb, "depth": frame.depth, "K": frame.K, "T_world_camera": frame.T_world_camera}
     if frame.mask is not None:
-        arrays.update(mask=frame.mask, instance=np.asarray(frame.instance))
+        out_arrays.update(mask=frame.mask, instance=np.asarray(frame.instance))
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub types savez's keyword arrays loosely
+    np.savez_compressed(buf, **out_arrays)  # type: ignore[arg-type]  # numpy's stub types savez's keyword arrays loosely
     write_atomic(out, buf.getvalue())
     return frame

@@ -104,6 +104,9 @@ def load_frame(path: str | os.PathLike[str]) -> Frame:
     p = Path(path)
     if is_truth_path(p):
         raise FrameError(f"{p}: this is a ground-truth file; give the frame itself (…/frame.npz), not {TRUTH_SUFFIX}")
+    if (p / "metadata.yaml").is_file():
+        raise FrameError(f"{p}: a ROS 2 bag; convert the moment to plan with into a frame first "
+                         "(kpamctl frame import BAG --pose POSE.json -o frame.npz)")
     if p.is_dir():  # a capture folder of images and a camera JSON (kpamctl.perception.capture)
         from kpamctl.perception.capture import read_capture
 
