@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml scripts/ensure-system-deps.sh
 	scripts/ensure-system-deps.sh
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,physics]'
+	$(PY) -m pip install --quiet -e '.[dev,physics,ray]'
 	touch $(STAMP)
 
 demo: setup

@@ -18,3 +18,6 @@ class Outcome(StrEnum):
     """A collision, or the object not at its target."""
     UNUSABLE_MESH = "unusable mesh"
     """A real-mesh trial whose mesh the intake (or the scene) refused."""
+    INFRASTRUCTURE_FAILURE = "infrastructure failure"
+    """The worker running the trial died (killed, out of memory) on every retry: no verdict on the
+    plan. Not written to a trial file, so a rerun of the campaign runs it again."""

@@ -136,6 +136,8 @@ def eval_cmd(
     physics: Annotated[bool, typer.Option("--physics", help="Also execute each plan in MuJoCo against the true mesh (the physics extra).")] = False,
     no_pages: Annotated[bool, typer.Option("--no-pages", help="Do not write viewer pages for failed trials.")] = False,
     world: WorldOption = None,
+    executor: Annotated[str, typer.Option("--executor", help="process (worker processes here) or ray (a Ray cluster: --address, else a local Ray of --workers CPUs; the ray extra).")] = "process",
+    address: Annotated[Optional[str], typer.Option("--address", help="With --executor ray: the cluster's address (ray.init's), e.g. ray://head:10001.")] = None,
 ) -> None:
     """Synth → perceive → plan → check on never-seen instances; a Table-II-style results.md; last line task=… n=… success=…."""
     from kpamctl.eval.trials import run_eval
@@ -144,7 +146,8 @@ def eval_cmd(
     instances, placements = _objects_option(instances, meshes, placements, 50, ("--seed", seed))
     check_outputs({}, inputs=[spec], folders={"-o/--output": output})
     summary = run_eval(spec, instances, seed=seed, workers=workers, out_dir=output, geometries=geometry or ["completion"],
-                       physics=physics, pages=not no_pages, meshes=meshes, placements=placements, world=_world_option(world, meshes))
+                       physics=physics, pages=not no_pages, meshes=meshes, placements=placements, world=_world_option(world, meshes),
+                       executor=executor, address=address)
     for g in summary.geometries:
         r = summary.rows[g]
         typer.echo(f"{g:10s} success {r['successes']}/{r['trials']}  grasp {r['grasp_failures']}  planning {r['planning_failures']}  "

@@ -39,7 +39,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any, TextIO
@@ -47,6 +46,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from kpamctl.errors import InputError, KpamError
+from kpamctl.eval.executor import run_jobs
 from kpamctl.eval.mesh_set import MeshTrial
 from kpamctl.fileio import read_json, write_atomic
 from kpamctl.outcomes import Outcome
@@ -318,17 +318,6 @@ def _page(traj, out: Path, geometry: str, seed: int | str) -> str:
 
 # --- the campaign ----------------------------------------------------------------------------
 
-def _init_worker() -> None:
-    """One thread per worker process: the workers are the parallelism."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
-
-
 DEFAULT_PLACEMENTS = 5
 """Trials per mesh of ``eval --meshes`` unless ``--placements`` says otherwise."""
 
@@ -337,11 +326,13 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
              out_dir: str | os.PathLike[str] = "eval", geometries: list[str] | None = None, physics: bool = False,
              pages: bool = True, progress: bool = True, stream: TextIO | None = None,
              meshes: str | os.PathLike[str] | None = None, placements: int = DEFAULT_PLACEMENTS,
-             world: str = DEFAULT_WORLD) -> EvalSummary:
+             world: str = DEFAULT_WORLD, executor: str = "process", address: str | None = None) -> EvalSummary:
     """Run ``instances`` trials from the test seed ``seed`` (offset into the test range, instances
     of the synthetic ``world``) for each geometry — or, with ``meshes`` (a folder, see :mod:`kpamctl.eval.mesh_set`; ``instances`` then
     None), ``placements`` trials per mesh of the folder; returns the summary and writes
-    DIR/summary.json and DIR/results.md. The folder is checked before any trial runs."""
+    DIR/summary.json and DIR/results.md. The folder is checked before any trial runs. ``executor``:
+    ``process`` (``workers`` processes here) or ``ray`` (:mod:`kpamctl.eval.executor`; ``address``
+    a running cluster's, else a local Ray of ``workers`` CPUs)."""
     from kpamctl.eval.mesh_set import mesh_trials, scan_meshes
     from kpamctl.eval.baselines import GEOMETRIES
     from kpamctl.perception.progress import ProgressBar
@@ -379,16 +370,14 @@ def run_eval(spec_path: str | os.PathLike[str], instances: int | None, *, seed: 
         ok = sum(r[0].success for r in by_job.values())
         bar.step(extra=f"success {ok}/{len(by_job)}")
 
-    if workers <= 1:
-        for i, (s, m) in enumerate(jobs):
-            tally(i, run_seed(spec_path, s, geometries, str(out), physics, pages, m, world))
-    else:
-        import multiprocessing as mp
+    def lost(index: int, exc: BaseException) -> None:  # the worker died on every retry
+        s, m = jobs[index]
+        why = f"worker lost ({type(exc).__name__}): {str(exc).splitlines()[0] if str(exc) else ''}"
+        tally(index, [TrialResult(s, g, Outcome.INFRASTRUCTURE_FAILURE, why, mesh=m.name if m is not None else "",
+                                  placement=m.placement if m is not None else None) for g in geometries])
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init_worker) as pool:
-            futures = [pool.submit(run_seed, spec_path, s, geometries, str(out), physics, pages, m, world) for s, m in jobs]
-            for i, fut in enumerate(futures):
-                tally(i, fut.result())
+    run_jobs(run_seed, [(spec_path, s, geometries, str(out), physics, pages, m, world) for s, m in jobs], workers=workers,
+             executor=executor, address=address, on_result=tally, on_failure=lost)
     bar.close()
     trials = {g: [by_job[i][k] for i in range(len(jobs))] for k, g in enumerate(geometries)}
     rows = {g: summarise(trials[g]) for g in geometries}
