@@ -30,3 +30,14 @@ def run_cli(capsys):
         return CliResult(code, captured.out, captured.err)
 
     return _run
+
+
+@pytest.fixture(scope="module")
+def mug_frame(tmp_path_factory):
+    """A synthetic mug_in_box frame (seed 7), loaded and validated (for the camera-format tests)."""
+    from kpamctl.perception.frame import load_frame
+    from kpamctl.synth import synth_frame
+
+    d = tmp_path_factory.mktemp("frame")
+    synth_frame(str(REPO / "specs" / "mug_in_box.yaml"), 7, d / "frame.npz")
+    return load_frame(d / "frame.npz")

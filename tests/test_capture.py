@@ -17,12 +17,8 @@ SPEC = REPO / "specs" / "mug_in_box.yaml"
 
 
 @pytest.fixture(scope="module")
-def frame(tmp_path_factory):
-    from kpamctl.synth import synth_frame
-
-    d = tmp_path_factory.mktemp("cap")
-    synth_frame(str(SPEC), 7, d / "frame.npz")
-    return load_frame(d / "frame.npz")
+def frame(mug_frame):
+    return mug_frame
 
 
 def _write(folder, frame, convention="bop", *, depth_scale=1.0, pose=True, mask=True, **extra):

@@ -16,12 +16,8 @@ SPEC = REPO / "specs" / "mug_in_box.yaml"
 
 
 @pytest.fixture(scope="module")
-def frame(tmp_path_factory):
-    from kpamctl.synth import synth_frame
-
-    d = tmp_path_factory.mktemp("bag")
-    synth_frame(str(SPEC), 7, d / "frame.npz")
-    return load_frame(d / "frame.npz")
+def frame(mug_frame):
+    return mug_frame
 
 
 def write_bag(path, frame, depth_encoding="32FC1", *, colour=True, info=True, extra_depth=False):

@@ -203,9 +203,7 @@ def write_frame(source: str | Path, out: str | Path, *, image_id: str | None = N
     """Read the capture folder or ROS 2 bag ``source``, validate it as a frame and write it as
     ``out`` (frame.npz); the validated :class:`kpamctl.perception.frame.Frame`. ``pose``: a pose
     file (:func:`read_pose_file`), which a bag needs and which replaces a capture's own."""
-    import io
-
-    from kpamctl.fileio import write_atomic
+    from kpamctl.npz_io import write_npz_atomic
     from kpamctl.perception.frame import validate_arrays
     from kpamctl.perception.rosbag import is_bag, read_bag
 
@@ -223,7 +221,5 @@ def write_frame(source: str | Path, out: str | Path, *, image_id: str | None = N
     out_arrays = {"rgb": frame.rgb, "depth": frame.depth, "K": frame.K, "T_world_camera": frame.T_world_camera}
     if frame.mask is not None:
         out_arrays.update(mask=frame.mask, instance=np.asarray(frame.instance))
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **out_arrays)  # type: ignore[arg-type]  # numpy's stub types savez's keyword arrays loosely
-    write_atomic(out, buf.getvalue())
+    write_npz_atomic(out, out_arrays, compress_level=1)
     return frame

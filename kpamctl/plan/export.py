@@ -82,7 +82,7 @@ def ros_trajectory(traj: Trajectory, robot: RobotModel) -> dict[str, Any]:
                     "time_from_start": _duration(float(t[i]))} for i in range(len(t))],
     }
     g = robot.gripper
-    joints = [j for j in g.joints] if g is not None else []
+    joints = list(g.joints) if g is not None else []
     gripper = {
         "header": {"frame_id": ""},
         "joint_names": [j.name for j in joints],
@@ -130,12 +130,11 @@ def export_trajectory(traj: Trajectory, robot: RobotModel, fmt: str, out: str | 
         rows = [",".join(repr(float(v)) for v in (t[i], *q[i], opening[i])) for i in range(len(t))]
         write_atomic(out, "\n".join([header, *rows]) + "\n")
     else:
-        import io
+        from kpamctl.npz_io import write_npz_atomic
 
         d = knot_derivatives(t, q)
-        buf = io.BytesIO()
-        np.savez(buf, t=t, q=q, qd=d.qd, qdd=d.qdd, gripper_opening=opening, joint_names=np.array(traj.joint_names))
-        write_atomic(out, buf.getvalue())
+        write_npz_atomic(out, {"t": t, "q": q, "qd": d.qd, "qdd": d.qdd, "gripper_opening": opening,
+                               "joint_names": np.array(traj.joint_names)})
     return out
 
 
