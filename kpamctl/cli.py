@@ -96,6 +96,7 @@ from kpamctl.commands import data, planning  # noqa: E402  (after the app, whose
 app.command()(data.synth)
 app.command("synth-dataset")(data.synth_dataset_cmd)
 app.command()(data.train)
+app.command("export-onnx")(data.export_onnx)
 app.command()(data.perceive)
 app.command("eval-perception")(data.eval_perception_cmd)
 app.command()(planning.plan)

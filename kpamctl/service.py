@@ -151,18 +151,19 @@ class PlanServer(HTTPServer):
 
 
 def warm_up() -> list[str]:
-    """Import what a plan with perception needs (torch, open3d, the planner) and load every
-    category's trained networks found, before the first request; the categories loaded."""
+    """Import what a plan with perception needs (onnxruntime, the planner) and load every
+    category's exported networks found, before the first request; the categories loaded."""
     import kpamctl.perception.perceive  # noqa: F401
     import kpamctl.plan.planner  # noqa: F401
     import kpamctl.plan.timing  # noqa: F401
     from kpamctl.category import CATEGORIES
-    from kpamctl.perception.weights import KINDS, load_model, weights_paths
+    from kpamctl.perception.runtime import load_session
+    from kpamctl.perception.weights import KINDS, onnx_path
 
     loaded = []
     for name in CATEGORIES:
-        if all(weights_paths(None, name, kind)[0].is_file() for kind in KINDS):
+        if all(onnx_path(None, name, kind).is_file() for kind in KINDS):
             for kind in KINDS:
-                load_model(None, name, kind)
+                load_session(None, name, kind)
             loaded.append(name)
     return loaded

@@ -42,6 +42,7 @@ def test_tiny_training_loss_falls_and_files_are_written(trained):
         assert losses[-1] < losses[0], losses
         assert res.weights.is_file() and res.metadata.is_file() and res.curve.is_file()
         assert res.weights.stat().st_size < 10 * 2**20
+        assert res.onnx is not None and res.onnx == res.weights.with_suffix(".onnx") and res.onnx.is_file()
         curve = json.loads(res.curve.read_text())
         assert [e["epoch"] for e in curve["epochs"]] == list(range(1, res.epochs + 1))
         assert all(e["val"] is not None for e in curve["epochs"])
@@ -71,6 +72,24 @@ def test_weights_round_trip(trained):
     state = torch.load(kp.weights, weights_only=True)
     assert all(torch.equal(state[k], v) for k, v in model.state_dict().items())
     assert not model.training and meta["kind"] == "keypoints"
+
+
+def test_trained_onnx_export_matches_torch(trained):
+    """``train`` writes an ONNX export that runs the same network (1e-4) on the training inputs."""
+    from kpamctl.perception import inference, runtime
+    from kpamctl.perception.data import load_samples
+
+    root = trained[0]
+    grids = load_samples(root / "val", "mug", ("val",), progress=False).inputs
+    kp, _ = load_model(root / "weights", "mug", "keypoints")
+    occ, _ = load_model(root / "weights", "mug", "completion")
+    with torch.inference_mode():
+        want_kp = inference.predict_keypoints(kp, grids)
+        want_occ = inference.predict_occupancy(occ, grids)
+    got_kp = runtime.predict_keypoints(runtime.load_session(root / "weights", "mug", "keypoints")[0], grids)
+    got_occ = runtime.predict_occupancy(runtime.load_session(root / "weights", "mug", "completion")[0], grids)
+    for got, want in zip((*got_kp, got_occ), (*want_kp, want_occ)):
+        assert got.shape == want.shape and np.abs(got - want).max() < 1e-4
 
 
 def test_missing_or_mismatched_weights_and_data(tmp_path, trained):

@@ -1,4 +1,4 @@
-"""Commands that make and judge data: synth, synth-dataset, train, perceive, eval-perception, eval."""
+"""Commands that make and judge data: synth, synth-dataset, train, export-onnx, perceive, eval-perception, eval."""
 
 from __future__ import annotations
 
@@ -82,6 +82,24 @@ def train(
     result = fn(category, data, out or PACKAGE_WEIGHTS, **kwargs)
     best = f", best epoch {result.best_epoch}: {result.validation}" if result.validation else ""
     typer.echo(f"wrote {result.weights} ({result.epochs} epochs{best})")
+
+
+def export_onnx(
+    weights: Annotated[Optional[Path], typer.Option("--weights", help="Weights folder (default: the package's).")] = None,
+    category: Annotated[Optional[list[str]], typer.Option("--category", help="Only this category (repeatable; default: every one).")] = None,
+) -> None:
+    """Write the ONNX files run-time perception uses from the trained .pt weights (`train` writes both)."""
+    from kpamctl.category import CATEGORIES
+    from kpamctl.errors import InputError
+    from kpamctl.fileio import check_outputs
+    from kpamctl.perception.onnx_export import export_folder
+
+    check_outputs({}, folders={"--weights": weights})
+    unknown = [c for c in category or [] if c not in CATEGORIES]
+    if unknown:
+        raise InputError(f"unknown category '{unknown[0]}'; known: {', '.join(CATEGORIES)}")
+    for path in export_folder(weights, category or sorted(CATEGORIES)):
+        typer.echo(f"wrote {path}")
 
 
 def perceive(

@@ -2,8 +2,8 @@
 
 ``perceive(frame.npz, category)``: load and validate the frame (never its ``*.truth.npz``),
 segment the object (mask, or plane + clusters inside the workspace), build the observation grid in
-frame O, run the keypoint detector and the completion network (mirror test-time augmentation),
-then hand everything over in world coordinates:
+frame O, run the keypoint detector and the completion network (mirror test-time augmentation) on
+onnxruntime from their ONNX exports (:mod:`kpamctl.perception.runtime`), then hand everything over in world coordinates:
 
 - keypoints: frame O → world by ``T_world_obs``; confidence = P(error < 10 mm) from the predicted
   expected error σ (:mod:`kpamctl.perception.keypoint_net`);
@@ -105,24 +105,21 @@ def perceive(
     *,
     workspace: tuple[np.ndarray, np.ndarray] | None = None,
     weights_dir: str | os.PathLike[str] | None = None,
-    device: str = "cpu",
 ) -> Perception:
     """Keypoints and completed geometry of the ``category`` object in ``frame_path``.
 
     ``workspace``: (min, max) world corners (m) of the spec's workspace, needed only for frames
-    without a mask. ``weights_dir``: trained weights (default: the shipped ones). Raises FrameError
-    for a bad frame or no object, InputError for missing weights or an unknown category.
+    without a mask. ``weights_dir``: trained weights (default: the shipped ones), run by
+    onnxruntime from their ONNX exports (:mod:`kpamctl.perception.runtime`; torch is not imported).
+    Raises FrameError for a bad frame or no object, InputError for missing weights or an unknown category.
     """
-    import torch
-
-    from kpamctl.perception.inference import predict_keypoints, predict_occupancy
-    from kpamctl.perception.weights import load_model
+    from kpamctl.perception.runtime import load_session, predict_keypoints, predict_occupancy
 
     if category not in CATEGORIES:
         raise InputError(f"unknown category '{category}'; known: {', '.join(CATEGORIES)}")
     t_models = time.perf_counter()
-    kp_model, kp_meta = load_model(weights_dir, category, "keypoints", device)
-    occ_model, occ_meta = load_model(weights_dir, category, "completion", device)
+    kp_model, kp_meta = load_session(weights_dir, category, "keypoints")
+    occ_model, occ_meta = load_session(weights_dir, category, "completion")
     times: dict[str, float] = {"load_models": 1000 * (time.perf_counter() - t_models)}
     t0 = last = time.perf_counter()
 
@@ -139,11 +136,10 @@ def perceive(
     lap("segment")
     obs = observe(category, seg.points_world, seg.mask, frame.depth, frame.K, frame.T_world_camera, seg.support_z)
     lap("observation")
-    with torch.inference_mode():
-        pos_g, sigma_g = predict_keypoints(kp_model, obs.grid[None], device)
-        lap("keypoints")
-        prob = predict_occupancy(occ_model, obs.grid[None], device)[0]
-        lap("completion")
+    pos_g, sigma_g = predict_keypoints(kp_model, obs.grid[None])
+    lap("keypoints")
+    prob = predict_occupancy(occ_model, obs.grid[None])[0]
+    lap("completion")
     h = obs.voxel_size
     names = list(kp_meta["keypoint_names"])
     keypoints = obs.to_world(obs.origin + pos_g[0] * h)

@@ -8,7 +8,9 @@ test-time augmentation), keep the weights of the best validation epoch, and writ
 - ``<category>_<kind>.pt`` — the state_dict;
 - ``<category>_<kind>.json`` — metadata (architecture, input definition, data seed ranges, settings,
   validation metrics; completion: the probability thresholds chosen on validation);
-- ``<category>_<kind>.curve.json`` — the validation curve (one entry per epoch).
+- ``<category>_<kind>.curve.json`` — the validation curve (one entry per epoch);
+- ``<category>_<kind>.onnx`` — the same network for run-time inference on onnxruntime
+  (:mod:`kpamctl.perception.onnx_export`).
 
 Runs are seeded (weights init, shuffling, augmentation). Augmentation: the mirror y → −y of frame O
 with probability ½ (a mirrored mug or shoe is a valid instance; see :mod:`kpamctl.perception.inference`).
@@ -56,7 +58,7 @@ THRESHOLDS = tuple(np.round(np.arange(0.30, 0.71, 0.05), 2))
 class TrainResult:
     """What a training run did: files written, epochs run, the best validation epoch and its
     metrics (None without validation data), wall time (s), parameter count, whether the time cap
-    stopped it, and the per-epoch history."""
+    stopped it, the per-epoch history and the ONNX export."""
 
     kind: str
     category: str
@@ -70,6 +72,7 @@ class TrainResult:
     parameters: int
     stopped_by_time: bool
     history: list[dict[str, Any]] = field(default_factory=list)
+    onnx: Path | None = None
 
 
 def train_keypoints(
@@ -332,10 +335,13 @@ def _train(kind: str, category: str, data_dir: Any, out_dir: Any, val_dir: Any, 
         "curve": weights_paths(out_dir, category, kind)[1].name.replace(".json", ".curve.json"),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    from kpamctl.perception.onnx_export import export_model, file_sha256
+
     pt, meta = save_weights(model.to(memory_format=torch.contiguous_format), metadata, out_dir, category, kind)
+    onnx = export_model(model, kind, pt.with_suffix(".onnx"), file_sha256(pt), category)
     curve = meta.with_name(metadata["curve"])
     write_atomic(curve, json.dumps({"kind": kind, "category": category, "score": task.score_key, "epochs": history}, indent=2) + "\n")
-    return TrainResult(kind, category, pt, meta, curve, len(history), best_epoch, best_metrics, seconds, params, stopped, history)
+    return TrainResult(kind, category, pt, meta, curve, len(history), best_epoch, best_metrics, seconds, params, stopped, history, onnx)
 
 
 def _reserve(val: SampleSet | None) -> float:

@@ -1,4 +1,5 @@
-"""Trained weights on disk: ``<dir>/<category>_<kind>.pt`` (a state_dict) + ``<category>_<kind>.json``.
+"""Trained weights on disk: ``<dir>/<category>_<kind>.pt`` (a state_dict) + ``<category>_<kind>.json``
++ ``<category>_<kind>.onnx`` (the same network for run-time inference, :mod:`kpamctl.perception.onnx_export`).
 
 ``kind`` is ``keypoints`` or ``completion``. The JSON metadata holds the architecture (enough to
 rebuild the module), the input definition it was trained on (:func:`kpamctl.perception.observation.input_spec`),
@@ -8,6 +9,7 @@ live in ``kpamctl/perception/weights/`` (:data:`PACKAGE_WEIGHTS`), produced by `
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from functools import lru_cache
@@ -32,6 +34,16 @@ def weights_paths(weights_dir: str | os.PathLike[str] | None, category: str, kin
     own = record.weights_dir if record is not None else ""
     d = Path(weights_dir) if weights_dir is not None else Path(own) if own else PACKAGE_WEIGHTS
     return d / f"{category}_{kind}.pt", d / f"{category}_{kind}.json"
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file's bytes (an ONNX export records its ``.pt``'s)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def onnx_path(weights_dir: str | os.PathLike[str] | None, category: str, kind: str) -> Path:
+    """The ``.onnx`` export beside ``category``/``kind``'s ``.pt`` (same folder rules as :func:`weights_paths`)."""
+    return weights_paths(weights_dir, category, kind)[0].with_suffix(".onnx")
 
 
 def save_weights(model: Any, metadata: dict[str, Any], weights_dir: str | os.PathLike[str], category: str, kind: str) -> tuple[Path, Path]:
@@ -80,18 +92,24 @@ def load_model(weights_dir: str | os.PathLike[str] | None, category: str, kind: 
     return _load_cached(str(pt.resolve()), pt.stat().st_mtime_ns, category, kind, device, json.dumps(meta)), meta
 
 
+def check_input_definition(path: str | os.PathLike[str], meta: dict[str, Any], category: str, kind: str) -> None:
+    """InputError unless ``meta`` was trained on the code's input definition of ``category``."""
+    from kpamctl.perception.observation import input_spec
+
+    if meta.get("input") != input_spec(category):
+        raise InputError(f"{path}: these weights were trained on another input definition "
+                         f"({meta.get('input')}); retrain with `kpamctl train {kind} --category {category}`")
+
+
 @lru_cache(maxsize=8)
 def _load_cached(pt: str, mtime_ns: int, category: str, kind: str, device: str, meta_json: str) -> Any:
     import torch
 
     from kpamctl.perception.completion_net import CompletionNet, CompletionNetConfig
     from kpamctl.perception.keypoint_net import KeypointNet, KeypointNetConfig
-    from kpamctl.perception.observation import input_spec
 
     meta = json.loads(meta_json)
-    if meta.get("input") != input_spec(category):
-        raise InputError(f"{pt}: these weights were trained on another input definition "
-                         f"({meta.get('input')}); retrain with `kpamctl train {kind} --category {category}`")
+    check_input_definition(pt, meta, category, kind)
     try:
         if kind == "keypoints":
             model: KeypointNet | CompletionNet = KeypointNet(KeypointNetConfig.from_dict(meta["model"]["config"]))
