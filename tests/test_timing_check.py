@@ -96,6 +96,7 @@ def test_toppra_loads_without_pyplot_and_its_plt_still_works():
         "from kpamctl.plan.timing import _toppra\n"
         "_toppra()\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot was imported'\n"
+        "assert 'matplotlib' not in sys.modules, 'matplotlib was imported'\n"
         "import toppra.algorithm.algorithm as alg\n"
         "import matplotlib\n"
         "matplotlib.use('Agg')\n"

@@ -196,21 +196,28 @@ class _Deferred(types.ModuleType):
         return getattr(real, attr)
 
 
-def _toppra():
+def _toppra() -> tuple[Any, Any, Any]:
     """The toppra package and its ``algorithm`` and ``constraint`` modules. toppra imports
     ``matplotlib.pyplot`` at load time for plotting helpers that timing never calls: about 0.8 s of
-    a cold ``kpamctl plan``. While toppra loads, a :class:`_Deferred` stands in for pyplot (toppra's
-    helpers would import it on first use); afterwards ``import matplotlib.pyplot`` is the real one."""
-    stub = None
+    a cold ``kpamctl plan`` (0.2–0.4 s of it the ``matplotlib`` package itself, which Python imports
+    before returning a ``pyplot`` already in ``sys.modules``). While toppra loads, :class:`_Deferred`
+    modules stand in for pyplot and, when not yet imported, for matplotlib (toppra's helpers would
+    import the real ones on first use); afterwards both ``import`` statements give the real ones."""
+    stubs: dict[str, _Deferred] = {}
     if "toppra.algorithm" not in sys.modules and "matplotlib.pyplot" not in sys.modules:
-        stub = sys.modules["matplotlib.pyplot"] = _Deferred("matplotlib.pyplot")
+        stubs["matplotlib.pyplot"] = _Deferred("matplotlib.pyplot")
+        if "matplotlib" not in sys.modules:
+            stubs["matplotlib"] = _Deferred("matplotlib")
+            stubs["matplotlib"].__dict__["pyplot"] = stubs["matplotlib.pyplot"]  # `import matplotlib.pyplot as plt` reads it
+        sys.modules.update(stubs)
     try:
         import toppra
         import toppra.algorithm
         import toppra.constraint
     finally:
-        if stub is not None and sys.modules.get("matplotlib.pyplot") is stub:
-            del sys.modules["matplotlib.pyplot"]
+        for name, stub in stubs.items():
+            if sys.modules.get(name) is stub:
+                del sys.modules[name]
     return toppra, toppra.algorithm, toppra.constraint
 
 
