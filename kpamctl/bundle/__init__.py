@@ -4,7 +4,7 @@ says whether it reproduces.
 A bundle holds:
 
 - ``manifest.json``: format, versions (kpamctl, Python, platform, numpy, scipy, pin, coal,
-  toppra, qpsolvers, clarabel, torch), the command line, which files are what, sha256 of each,
+  toppra, qpsolvers, clarabel, torch, onnxruntime), the command line, which files are what, sha256 of each,
   the restart that produced the result and the attempts the planner made (grasp rank, route,
   SQP iterations; see :class:`kpamctl.plan.seeds.PlanControl`), and the result's status;
 - ``spec/…``: the spec file and every file it names (a solver profile given by path, a user URDF

@@ -24,7 +24,7 @@ from kpamctl.errors import InputError, PreflightError
 from kpamctl.fileio import write_atomic
 from kpamctl.object_model import object_to_npz
 
-VERSION_PACKAGES = ("numpy", "scipy", "pin", "coal", "toppra", "qpsolvers", "clarabel", "torch")
+VERSION_PACKAGES = ("numpy", "scipy", "pin", "coal", "toppra", "qpsolvers", "clarabel", "torch", "onnxruntime")
 
 
 @dataclass

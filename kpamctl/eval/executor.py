@@ -4,7 +4,7 @@
 ``on_result(index, result)`` as it finishes (in completion order, so progress streams):
 
 - ``process``: in this process for one worker, else a spawned process pool of ``workers``, each
-  worker pinned to one torch/BLAS thread (:func:`init_worker`).
+  worker pinned to one BLAS/onnxruntime thread (:func:`init_worker`).
 - ``ray``: Ray tasks on the cluster at ``address`` (``ray.init(address=…)``), or on a local Ray
   instance of ``workers`` CPUs started here (loopback only, no dashboard) and stopped afterwards.
   Each worker process pins its threads once and keeps what it loaded (the networks, the robot,
@@ -20,6 +20,7 @@ is a pure function of its arguments (seeded), and each writes its own trial file
 from __future__ import annotations
 
 import os
+import sys
 from typing import Any, Callable, Sequence
 
 EXECUTORS = ("process", "ray")
@@ -28,14 +29,14 @@ DEFAULT_RETRIES = 2
 
 
 def init_worker() -> None:
-    """One thread per worker process: the workers are the parallelism."""
+    """One thread per worker process: the workers are the parallelism. Perception runs on
+    onnxruntime, one intra-op thread by default (:mod:`kpamctl.perception.runtime`), so torch is
+    not imported here (≈ 2 s and 150 MB a worker); OMP_NUM_THREADS pins BLAS, and torch too should
+    a job import it, and torch already loaded is pinned directly."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-
+    torch = sys.modules.get("torch")
+    if torch is not None:
         torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
 
 
 _PINNED = False
