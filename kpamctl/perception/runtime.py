@@ -1,9 +1,10 @@
 """Run-time inference: the trained networks' ONNX exports on onnxruntime, without torch.
 
 Why onnxruntime: torch is ≈ 2 s of imports and ≈ 150 MB of resident memory for two small 3D
-U-Nets; onnxruntime loads in ≈ 0.2 s, runs the same graphs (exported by
-:mod:`kpamctl.perception.onnx_export`) with the same float32 arithmetic to ~1e-6, and is the
-standard CPU runtime for exported PyTorch models. Torch stays for training only.
+U-Nets; onnxruntime loads in ≈ 0.1–0.2 s, runs the same graphs (exported by
+:mod:`kpamctl.perception.onnx_export`) in float32 to ~1e-5 of torch's answers, about as fast as
+torch on one thread, and is the standard CPU runtime for exported PyTorch models. Torch stays for
+training only.
 
 Sessions run sequentially with 1 intra-op thread by default (``KPAMCTL_ORT_THREADS`` sets
 another count): a plan has one frame, and evaluation campaigns run one worker per core.
