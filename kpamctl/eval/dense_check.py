@@ -282,7 +282,10 @@ def check_files(traj_path: str | Path, spec_path: str | Path | None = None, obje
 
 
 def grasp_on_object(world: CollisionWorld, traj: Trajectory, bodies: tuple[Body, ...]) -> dict[str, float]:
-    """Each finger's signed distance (m) to the object when the gripper has closed at the grasp."""
+    """Each finger pad's signed distance (m) to the object when the gripper has closed at the grasp
+    (the pads: :meth:`kpamctl.grasp.hand.Hand.pad_names`, the finger pieces that squeeze)."""
+    from kpamctl.grasp.hand import Hand
+
     modes = knot_modes(traj)
     closed = [k for k, m in zip(traj.knots, modes) if m == "held"]
     if not closed or not bodies:
@@ -290,12 +293,12 @@ def grasp_on_object(world: CollisionWorld, traj: Trajectory, bodies: tuple[Body,
     k = closed[0]
     kin = world.robot.kinematics()
     kin.update(k.q, k.gripper)
+    pads = {f"robot/{name}" for name in Hand(world.robot).pad_names()}
     out: dict[str, float] = {}
     for row in world.query(kin, ObjectState(bodies), margin=0.05):
-        if row.a in world.hand_labels and "finger" in row.a:
+        if row.a in pads:
             out[row.a] = min(out.get(row.a, np.inf), row.distance)
-    fingers = [lbl for lbl in world.hand_labels if "finger" in lbl]
-    return {f: float(out.get(f, np.inf)) for f in sorted(fingers)}
+    return {f: float(out.get(f, np.inf)) for f in sorted(pads)}
 
 
 def grasp_angle_on_mesh(world: CollisionWorld, traj: Trajectory, mesh: tuple[np.ndarray, np.ndarray]) -> float:

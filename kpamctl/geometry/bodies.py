@@ -69,6 +69,8 @@ def support_of(shape: coal.ShapeBase, vertices: np.ndarray | None = None) -> tup
         ring = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
         h = float(shape.halfLength)
         return np.vstack([np.c_[ring, np.full(k, -h)], np.c_[ring, np.full(k, h)]]), 0.0
+    if vertices is None and isinstance(shape, coal.Convex):  # a robot's mesh hull: its own vertices
+        vertices = np.asarray(shape.points(), dtype=float).reshape(-1, 3)
     if vertices is not None:
         return np.asarray(vertices, dtype=float), float(shape.getSweptSphereRadius())
     raise GeometryError(f"no support set for a {type(shape).__name__} without its vertices")

@@ -136,12 +136,11 @@ class _Context:
         """N: the object's weight when grasps must hold it (:func:`gravity_torque`), else None."""
         self.torque_limit = math.inf
         """N·m: the most gravity torque about the closing axis a kept grasp may bear."""
-        finger = next(b for b in hand.boxes(hand.max_opening) if b.finger)
         self.hand_pad = max(HAND_PAD, MARGIN_VOXELS * self.vs)
         """m kept free around the open hand (the voxels' own extent aside)."""
         self.min_clear = max(MIN_FINGER_CLEARANCE, MARGIN_VOXELS * self.vs)
         """m between the material and each open finger, at least."""
-        self.finger_gap = float(finger.hi[0] - finger.lo[0]) + self.min_clear + self.hand_pad
+        self.finger_gap = hand.finger_thickness() + self.min_clear + self.hand_pad
         """m: material runs closer than this along the closing line are one (a finger cannot go between)."""
 
     def evaluate(self, c: np.ndarray, R: np.ndarray) -> _Frame | str:

@@ -3,9 +3,13 @@
 Read from the robot model (no hand-coded dimensions): every collision piece rigidly attached to the
 tool frame (``RobotModel.hand_piece_indices``: last link, housing, fingers) is placed at a nominal
 configuration and expressed in the tool frame. The fingers are the pieces that move when the
-opening changes; they move along ±x of the tool frame (the WSG 50: z = approach, x = closing), which
-:class:`Hand` checks. Boxes here are the pieces' bounding boxes in the tool frame (conservative for
-a non-box piece, exact for the WSG 50's boxes, which are aligned with the tool frame).
+opening changes; they move along ±x of the tool frame (z = approach, x = closing: the WSG 50's own
+axes; the Panda's tool frame is turned to them, kpamctl.robot.builtin), which :class:`Hand`
+checks. A finger is the pieces of one finger link (the WSG 50: one box; the Franka Hand: four —
+screw mount, sledge, diagonal, rubber tip); its **pad** is its piece whose inner face comes nearest
+the closing centre (the rubber tip), and the pads' overlap is what the fingers squeeze
+(:meth:`Hand.pad_region`). Boxes here are the pieces' bounding boxes in the tool frame
+(conservative for a non-box piece, exact for boxes aligned with the tool frame).
 
 Units: metres.
 """
@@ -29,6 +33,8 @@ class HandBox(NamedTuple):
     lo: np.ndarray
     hi: np.ndarray
     finger: bool
+    pad: bool = False
+    """The finger's pad: its piece nearest the closing centre."""
 
 
 class HandPiece(NamedTuple):
@@ -72,8 +78,10 @@ class Hand:
         at_max = self._poses(self.max_opening)
         moved = np.array([np.linalg.norm(a[:3, 3] - b[:3, 3]) for a, b in zip(at_zero, at_max)])
         self._finger = moved > 1e-6
-        if self._finger.sum() != 2:
-            raise GeometryError(f"{robot.name}: expected two finger pieces moving with the opening, found {int(self._finger.sum())}")
+        links = sorted({robot.collision_pieces[i].link for i, f in zip(self._idx, self._finger) if f})
+        if len(links) != 2:
+            raise GeometryError(f"{robot.name}: expected two finger links with collision pieces moving with the opening, "
+                                f"found {len(links)} ({links})")
         for a, b, f in zip(at_zero, at_max, self._finger):
             if f:
                 d = (b[:3, 3] - a[:3, 3]) / np.linalg.norm(b[:3, 3] - a[:3, 3])
@@ -83,6 +91,15 @@ class Hand:
         self._at_zero = at_zero
         self._rate = [(b[:3, 3] - a[:3, 3]) / self.max_opening for a, b in zip(at_zero, at_max)]
         self._cache: dict[float, tuple[list[HandBox], list[HandPiece]]] = {}
+        self._pad = np.zeros(len(self._idx), dtype=bool)
+        # each finger's pad: its piece whose inner face (towards x = 0) is nearest the centre
+        boxes = self.boxes(self.max_opening)
+        for link in links:
+            mine = [k for k, i in enumerate(self._idx) if self._finger[k] and robot.collision_pieces[i].link == link]
+            inner = [min(abs(boxes[k].lo[0]), abs(boxes[k].hi[0])) for k in mine]
+            self._pad[mine[int(np.argmin(inner))]] = True
+        self._finger_links = tuple(links)
+        self._cache.clear()
 
     def _poses(self, opening: float) -> list[np.ndarray]:
         """Tool-frame poses of the hand pieces at ``opening`` (forward kinematics)."""
@@ -101,7 +118,8 @@ class Hand:
                 T = T0.copy()
                 T[:3, 3] += key * rate
                 pts = support @ T[:3, :3].T + T[:3, 3]
-                boxes.append(HandBox(piece.name, pts.min(axis=0) - radius, pts.max(axis=0) + radius, bool(finger)))
+                pad = bool(self._pad[len(boxes)])
+                boxes.append(HandBox(piece.name, pts.min(axis=0) - radius, pts.max(axis=0) + radius, bool(finger), pad))
                 pieces.append(HandPiece(piece.name, piece.shape, T))
             if len(self._cache) > 4096:
                 self._cache.clear()
@@ -118,9 +136,32 @@ class Hand:
 
     def pad_region(self) -> PadRegion:
         """Where the finger pads overlap across the closing gap (tool frame, m)."""
-        fingers = [b for b in self.boxes(self.max_opening) if b.finger]
-        half_y = float(min(min(-b.lo[1], b.hi[1]) for b in fingers))
-        return PadRegion(half_y, float(max(b.lo[2] for b in fingers)), float(min(b.hi[2] for b in fingers)))
+        pads = [b for b in self.boxes(self.max_opening) if b.pad]
+        half_y = float(min(min(-b.lo[1], b.hi[1]) for b in pads))
+        return PadRegion(half_y, float(max(b.lo[2] for b in pads)), float(min(b.hi[2] for b in pads)))
+
+    def pad_names(self) -> tuple[str, ...]:
+        """Names of the two pad pieces (``RobotModel.collision_pieces`` names)."""
+        return tuple(b.name for b in self.boxes(self.max_opening) if b.pad)
+
+    def finger_thickness(self) -> float:
+        """The thicker finger's extent along the closing axis (m): all its pieces together."""
+        boxes = self.boxes(self.max_opening)
+        out = 0.0
+        for link in self._finger_links:
+            mine = [b for b, i in zip(boxes, self._idx) if b.finger and self.robot.collision_pieces[i].link == link]
+            out = max(out, max(b.hi[0] for b in mine) - min(b.lo[0] for b in mine))
+        return float(out)
+
+    def pad_size(self) -> tuple[float, float]:
+        """The narrower pad's face (m): its width across the closing axis (tool y) and its length
+        along the approach (tool z), from the URDF's collision geometry."""
+        pads = [b for b in self.boxes(self.max_opening) if b.pad]
+        return (float(min(b.hi[1] - b.lo[1] for b in pads)), float(min(b.hi[2] - b.lo[2] for b in pads)))
+
+    def finger_reach(self) -> float:
+        """How far (m) the fingertips reach past the tool frame along the approach (tool +z)."""
+        return float(max(b.hi[2] for b in self.boxes(self.max_opening) if b.finger))
 
 
 def _vertices(shape: coal.ShapeBase) -> np.ndarray | None:

@@ -32,6 +32,7 @@ caches the same frames.
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from kpamctl.errors import GeometryError, InputError
-from kpamctl.robot.builtin import BUILTIN_ROBOTS
+from kpamctl.robot.builtin import BUILTIN_ROBOTS, ToolFrame
 from kpamctl.robot.collision import (
     CollisionPair,
     CollisionPiece,
@@ -51,39 +52,12 @@ from kpamctl.robot.collision import (
     read_urdf,
     self_collision_pairs,
 )
+from kpamctl.robot.gripper import BUILTIN_GRIPPERS, GripperJoint, GripperSpec, add_tool_frame
 from kpamctl.robot.kinematics import FrameRef, Kinematics
 
+__all__ = ["BUILTIN_GRIPPERS", "GripperJoint", "GripperSpec", "Kinematics", "RobotModel", "load_robot"]
+
 _OPENING_TOL = 1e-9  # m
-
-
-@dataclass(frozen=True)
-class GripperJoint:
-    """A joint driven by the gripper opening: ``value = offset + ratio * opening`` (rad or m)."""
-
-    name: str
-    ratio: float
-    offset: float = 0.0
-
-
-@dataclass(frozen=True)
-class GripperSpec:
-    """How the gripper opening (metres, ``0 … max_opening``) places the finger joints.
-
-    ``default_opening`` is used when a call gives no opening; ``None`` means fully open.
-    """
-
-    joints: tuple[GripperJoint, ...]
-    max_opening: float
-    default_opening: float | None = None
-
-
-BUILTIN_GRIPPERS: dict[str, GripperSpec] = {
-    # WSG 50-110: 110 mm stroke; each finger's inner face moves 0–55 mm from the centre.
-    "iiwa14_wsg50": GripperSpec(
-        joints=(GripperJoint("wsg_finger_left_joint", 0.5), GripperJoint("wsg_finger_right_joint", 0.5)),
-        max_opening=0.110,
-    ),
-}
 
 
 class RobotModel:
@@ -105,11 +79,17 @@ class RobotModel:
         gripper: GripperSpec | None,
         locked_joints: Mapping[str, float],
         self_collision_exclude: Iterable[tuple[str, str]] = (),
+        urdf_text: str | None = None,
+        package_dirs: Sequence[Path] = (),
     ):
         """Use ``builtin`` or ``from_urdf``; this constructor expects validated inputs."""
         m = pin_model
         self.name = name
         self.urdf_path = urdf_path
+        self.urdf_text: str = urdf_text if urdf_text is not None else urdf_path.read_text(encoding="utf-8")
+        """The URDF as loaded (with a built-in's added tool frame): what the simulator and viewer read."""
+        self.package_dirs: tuple[Path, ...] = tuple(package_dirs)
+        """Folders searched for the URDF's ``package://`` meshes."""
         self._model = m
         where = str(urdf_path)
 
@@ -180,7 +160,11 @@ class RobotModel:
         if name not in BUILTIN_ROBOTS:
             raise InputError(f"unknown built-in robot {name!r}; available: {sorted(BUILTIN_ROBOTS)}")
         entry = BUILTIN_ROBOTS[name]
-        robot = cls.from_urdf(entry.urdf, ee_frame=entry.ee_frame, gripper=BUILTIN_GRIPPERS.get(name), name=name)
+        if entry.requires and not entry.urdf.is_file():
+            raise GeometryError(f"built-in robot {name!r} needs the {entry.requires!r} package (pip install {entry.requires}); "
+                                f"{entry.urdf} not found")
+        robot = cls.from_urdf(entry.urdf, ee_frame=entry.ee_frame, package_dirs=list(entry.package_dirs) or None,
+                              gripper=BUILTIN_GRIPPERS.get(name), name=name, tool_frame=entry.tool_frame)
         if robot.nq != entry.dof:
             raise GeometryError(f"{entry.urdf}: built-in {name!r} has {robot.nq} joints, catalogue says {entry.dof}")
         return robot
@@ -196,6 +180,7 @@ class RobotModel:
         locked_joints: Mapping[str, float] | None = None,
         self_collision_exclude: Iterable[tuple[str, str]] = (),
         name: str | None = None,
+        tool_frame: ToolFrame | None = None,
     ) -> RobotModel:
         """Load a fixed-base robot from a URDF file.
 
@@ -204,7 +189,8 @@ class RobotModel:
         ``gripper``: joints driven by the opening parameter; ``locked_joints``: joints held at a
         fixed value (rad or m); every other joint is moved by the planner and must be a 1-DoF
         revolute or prismatic joint with finite limits. ``self_collision_exclude``: extra link
-        pairs never checked against each other. Collision meshes become their convex hulls.
+        pairs never checked against each other. ``tool_frame``: a fixed frame added to the URDF
+        as it is loaded (a built-in's tool frame). Collision meshes become their convex hulls.
 
         Raises ``GeometryError`` (message names the file) for a missing or unparsable URDF, an
         unknown ``ee_frame`` or joint name, unsupported joints, bad geometry or missing meshes.
@@ -212,6 +198,9 @@ class RobotModel:
         urdf_path = Path(path)
         text, root = read_urdf(urdf_path)
         where = str(urdf_path)
+        if tool_frame is not None:
+            add_tool_frame(root, tool_frame, urdf_path)
+            text = ET.tostring(root, encoding="unicode")
         if package_dirs is None:
             pdirs: list[Path] = []
         elif isinstance(package_dirs, str | Path):
@@ -272,6 +261,8 @@ class RobotModel:
             gripper=gripper,
             locked_joints=locked,
             self_collision_exclude=self_collision_exclude,
+            urdf_text=text,
+            package_dirs=pdirs,
         )
 
     # ------------------------------------------------------------------ description
@@ -280,6 +271,10 @@ class RobotModel:
     def pinocchio_model(self) -> pin.Model:
         """The full Pinocchio model (gripper and locked joints included; do not modify)."""
         return self._model
+
+    def urdf_root(self) -> ET.Element:
+        """The URDF as loaded (``urdf_text``), freshly parsed (the caller may modify it)."""
+        return ET.fromstring(self.urdf_text)
 
     @property
     def gripper(self) -> GripperSpec | None:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from kpamctl.errors import GeometryError, InputError
-from kpamctl.robot.collision import _origin, fuse_capsules, joint_link, parse_collision_elements, read_urdf
+from kpamctl.robot.collision import _origin, fuse_capsules, joint_link, parse_collision_elements
 from kpamctl.robot.model import RobotModel
 from kpamctl.scene.base import Primitive
 from kpamctl.grasp.pad_physics import DEFAULT_GRIP_FORCE
@@ -250,7 +250,7 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
     capped by the URDF's finger effort. ``root_link``: export only the subtree from this link,
     fixed at ``T_world_root`` (the gripper alone, for calibration); default the whole robot."""
     where = Path(robot.urdf_path)
-    _text, root = read_urdf(where)
+    root = robot.urdf_root()  # as loaded: a built-in's added tool frame included
     links = {link.get("name", ""): link for link in root.findall("link")}  # read_urdf: every link named
     joints = root.findall("joint")
     child_of = {joint_link(j, "child"): j for j in joints}
@@ -261,7 +261,7 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
     if len(roots) != 1:
         raise GeometryError(f"{where}: a robot needs exactly one root link, found {roots}")
     pieces: dict[str, list] = {}
-    for spec in fuse_capsules(parse_collision_elements(root, where)):
+    for spec in fuse_capsules(parse_collision_elements(root, where, robot.package_dirs)):
         pieces.setdefault(spec.link, []).append(spec)
     gripper = robot.gripper
     if gripper is None:
@@ -428,7 +428,7 @@ def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep:
 
 def gripper_link(robot: RobotModel) -> str:
     """The link the gripper's finger joints hang from (the WSG 50's body)."""
-    _text, root = read_urdf(Path(robot.urdf_path))
+    root = robot.urdf_root()
     names = {gj.name for gj in (robot.gripper.joints if robot.gripper else ())}
     parents = {joint_link(j, "parent") for j in root.findall("joint") if j.get("name") in names}
     if len(parents) != 1:
