@@ -60,7 +60,7 @@ from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.grasp.antipodal_frame import WEIGHTS, _HAND_OBJECT, _Context, _Frame
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH, Hand
 from kpamctl.grasp.hold import GRIP_SAFETY
-from kpamctl.grasp.pad_physics import GRAVITY, MAX_GRIP_FORCE, PAD
+from kpamctl.grasp.pad_physics import GRAVITY
 from kpamctl.grasp.surface import Surface, grid_surface
 from kpamctl.grasp.topdown import GraspCandidate
 
@@ -119,7 +119,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
                      q_ref: np.ndarray | None = None, n_samples: int = 300, seed: int = 0,
                      max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None,
                      sole_top_z: float | None = None, mass: float | None = None,
-                     grip_force: float = MAX_GRIP_FORCE, com: np.ndarray | None = None) -> list[AntipodalGrasp]:
+                     grip_force: float | None = None, com: np.ndarray | None = None) -> list[AntipodalGrasp]:
     """Antipodal grasps on the occupancy ``grid`` (world, z up) for ``hand``, best first.
 
     ``surface``: the object's surface samples (default: the grid's exposed faces). ``approach``:
@@ -129,7 +129,7 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     there and the unreachable ones are dropped. ``reasons``: a dict to count rejections in (by
     reason). ``sole_top_z`` (m, world): where a perceived sole ends; grasps whose fingertips end
     just under it rank after the others (:data:`SOLE_BELOW`). ``mass`` (kg): with it, a grasp is kept
-    only when the pads pressing with ``grip_force`` (N) hold gravity's torque about its closing axis,
+    only when the pads pressing with ``grip_force`` (N; default the gripper's maximum) hold gravity's torque about its closing axis,
     the object's centre of mass at ``com`` (m, world; default: the grid's centroid), with
     :data:`~kpamctl.grasp.hold.GRIP_SAFETY` times over; grasps nearer it rank first. Deterministic for a given ``seed``."""
     if approach not in APPROACH_CONES_DEG:
@@ -146,7 +146,8 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     if com is not None:
         ctx.centroid = np.asarray(com, dtype=float)
     if mass is not None:
-        ctx.weight, ctx.torque_limit = mass * GRAVITY, PAD.torsion_capacity(grip_force) / GRIP_SAFETY
+        force = hand.max_grip_force if grip_force is None else grip_force
+        ctx.weight, ctx.torque_limit = mass * GRAVITY, hand.pad_physics().torsion_capacity(force) / GRIP_SAFETY
     cone = math.radians(APPROACH_CONES_DEG[approach])
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)

@@ -23,6 +23,7 @@ import numpy as np
 
 from kpamctl.errors import GeometryError
 from kpamctl.geometry.bodies import support_of
+from kpamctl.grasp.pad_physics import PadPhysics, pad_of
 from kpamctl.robot.model import RobotModel
 
 
@@ -112,7 +113,8 @@ class Hand:
         key = round(float(opening), 6)
         hit = self._cache.get(key)
         if hit is None:
-            boxes, pieces = [], []
+            boxes: list[HandBox] = []
+            pieces: list[HandPiece] = []
             for i, T0, rate, (support, radius), finger in zip(self._idx, self._at_zero, self._rate, self._support, self._finger):
                 piece = self.robot.collision_pieces[i]
                 T = T0.copy()
@@ -158,6 +160,20 @@ class Hand:
         along the approach (tool z), from the URDF's collision geometry."""
         pads = [b for b in self.boxes(self.max_opening) if b.pad]
         return (float(min(b.hi[1] - b.lo[1] for b in pads)), float(min(b.hi[2] - b.lo[2] for b in pads)))
+
+    def pad_physics(self) -> PadPhysics:
+        """The pads' contact physics (:func:`kpamctl.grasp.pad_physics.pad_of` on :meth:`pad_size`)."""
+        return pad_of(*self.pad_size())
+
+    @property
+    def max_grip_force(self) -> float:
+        """The most (N) a plan grips with: the gripper's ``GripperSpec.max_grip_force``."""
+        return float(self.robot.gripper.max_grip_force) if self.robot.gripper else 0.0
+
+    @property
+    def default_grip_force(self) -> float:
+        """The force (N) grasps are checked at and the least a plan grips with."""
+        return float(self.robot.gripper.default_grip_force) if self.robot.gripper else 0.0
 
     def finger_reach(self) -> float:
         """How far (m) the fingertips reach past the tool frame along the approach (tool +z)."""

@@ -105,10 +105,12 @@ def grip_force_for(torque: float, shear: float, *, safety: float = GRIP_SAFETY, 
 
 
 def carry_load(pose: Callable[[np.ndarray], np.ndarray], q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-               body: MassProperties, T_world_ee_grasp: np.ndarray, pad: PadPhysics = PAD) -> CarryLoad:
+               body: MassProperties, T_world_ee_grasp: np.ndarray, pad: PadPhysics = PAD, *,
+               lowest: float = DEFAULT_GRIP_FORCE, highest: float = MAX_GRIP_FORCE) -> CarryLoad:
     """The loads on the grasp when the tool follows the samples ``q``, ``qd``, ``qdd`` (k × nq: rad,
     rad/s, rad/s²) of the timed carry, ``pose(q)`` giving the tool's world pose (4×4); ``body`` is
-    the object where it lies when grasped at ``T_world_ee_grasp`` (it moves with the tool after)."""
+    the object where it lies when grasped at ``T_world_ee_grasp`` (it moves with the tool after).
+    The grip force is sought in [``lowest``, ``highest``] (N: the gripper's default and maximum)."""
     inv = np.linalg.inv(T_world_ee_grasp)
     com_ee = inv[:3, :3] @ body.com + inv[:3, 3]
     I_ee = inv[:3, :3] @ body.inertia @ inv[:3, :3].T
@@ -133,7 +135,7 @@ def carry_load(pose: Callable[[np.ndarray], np.ndarray], q: np.ndarray, qd: np.n
     x0, c0 = T_world_ee_grasp[:3, 0], T_world_ee_grasp[:3, 3]
     at_rest = abs(float(np.cross(body.com - c0, -body.mass * g) @ x0))
     worst_t, worst_s = max(worst_t, at_rest), max(worst_s, body.mass * GRAVITY * math.sqrt(max(0.0, 1.0 - x0[2] ** 2)))
-    force, ok = grip_force_for(worst_t, worst_s, pad=pad)
+    force, ok = grip_force_for(worst_t, worst_s, pad=pad, lowest=lowest, highest=highest)
     return CarryLoad(worst_t, at_rest, worst_s, worst_a, force, ok)
 
 

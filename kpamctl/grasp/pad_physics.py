@@ -2,14 +2,19 @@
 check (:mod:`kpamctl.grasp.antipodal`) and the simulator's contact model
 (:mod:`kpamctl.sim.contact_model`), so both argue from the same pad.
 
-The pad is the Schunk WSG 50 finger's rubber face (the URDF's collision box is 20 × 30 × 80 mm, its
-30 × 80 mm inner face the pad). Each value's source is in docs/physics.md, "Contact parameters and
-their sources". Units: metres, newtons, pascals.
+:data:`PAD` is the Schunk WSG 50 finger's rubber face (the URDF's collision box is 20 × 30 × 80 mm,
+its 30 × 80 mm inner face the pad); another gripper's pad is the same rubber on its own face
+(:func:`pad_of`, the face read from the URDF's finger collision geometry by
+:meth:`kpamctl.grasp.hand.Hand.pad_physics`), and its grip forces are its
+:class:`~kpamctl.robot.gripper.GripperSpec`'s. :data:`DEFAULT_GRIP_FORCE` and
+:data:`MAX_GRIP_FORCE` are the WSG 50's, the defaults where no robot is given. Each value's source
+is in docs/physics.md, "Contact parameters and their sources", and docs/robots.md. Units: metres,
+newtons, pascals.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 GRAVITY = 9.81
 """m/s²."""
@@ -70,3 +75,12 @@ class PadPhysics:
 
 PAD = PadPhysics()
 """The WSG 50's pads."""
+
+
+def pad_of(width: float, length: float) -> PadPhysics:
+    """:data:`PAD`'s rubber on a pad face ``width`` × ``length`` (m): no contact patch is larger
+    than half the narrower side. The WSG 50's 30 × 80 mm face gives :data:`PAD`; the Franka
+    Hand's 17.5 × 18.5 mm rubber tip a patch of at most 8.75 mm."""
+    if not (width > 0 and length > 0):
+        raise ValueError(f"pad face must be > 0 m on both sides, got {width} × {length} m")
+    return replace(PAD, half_width=min(float(width), float(length)) / 2)

@@ -8,7 +8,7 @@ points are given (:func:`rim_wall`, :mod:`kpamctl.grasp.wall`). A candidate is k
 is thinner than the gripper's stroke allows and both fingers' columns (from the slab bottom to
 above the top) are free of material. The closed width handed to the planner is the wall's extent
 less :data:`SQUEEZE_VOXELS` voxels per side. The tool frame: z down (approach), x along the
-closing direction (the WSG 50's fingers move along ee x), both tilted about the rim's tangent by
+closing direction (every gripper's fingers move along ee x, kpamctl.grasp.hand), both tilted about the rim's tangent by
 the wall's lean (:func:`wall_lean`) so the flat pads lie along the wall.
 
 Why the tilt: parallel flat pads closing on a wall that leans (a mug wider at the top than at its
@@ -20,6 +20,7 @@ rack, mugs leaning 4–6.5° turned by about that at the lift, and their handles
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import math
 
@@ -28,7 +29,10 @@ import numpy as np
 from kpamctl.geometry.voxels import OccupancyGrid
 from kpamctl.grasp.wall import NOISE_MARGIN, WallSpan, measure_wall, ring_thickness, rim_points
 
-FINGER_THICKNESS = 0.02  # m, along the closing direction
+if TYPE_CHECKING:
+    from kpamctl.grasp.hand import Hand
+
+FINGER_THICKNESS = 0.02  # m, along the closing direction (the WSG 50's finger: the default FingerColumns)
 FINGER_WIDTH = 0.03  # m, across it
 FINGER_CLEARANCE = 0.010  # m between the wall and each open finger, on the closing line
 FINGER_TIP_BELOW_EE = 0.015  # m: the WSG 50 fingertips reach this far past the tool frame
@@ -52,6 +56,29 @@ wall and the observed one costs as much as 20 mm more distance from the handle e
 
 
 @dataclass(frozen=True)
+class FingerColumns:
+    """The open fingers as a rim grasp clears them (m): ``thickness`` along the closing direction,
+    ``width`` across it, ``tip_below_ee`` how far the fingertips reach past the tool frame along
+    the approach. Defaults: the WSG 50's finger (20 × 30 mm, tips 15 mm past ``ee``)."""
+
+    thickness: float = FINGER_THICKNESS
+    width: float = FINGER_WIDTH
+    tip_below_ee: float = FINGER_TIP_BELOW_EE
+
+    @classmethod
+    def of(cls, hand: Hand) -> FingerColumns:
+        """A robot's fingers read from its collision geometry (all of a finger's pieces; to 0.1 mm):
+        the WSG 50 gives the defaults, the Franka Hand 26.0 × 22.0 mm, tips 9.5 mm past ``ee``."""
+        fingers = [b for b in hand.boxes(hand.max_opening) if b.finger]
+        width = max(float(b.hi[1] - b.lo[1]) for b in fingers)
+        return cls(round(hand.finger_thickness(), 4), round(width, 4), round(hand.finger_reach(), 4))
+
+
+WSG50_FINGERS = FingerColumns()
+"""The default: the WSG 50's fingers."""
+
+
+@dataclass(frozen=True)
 class GraspCandidate:
     """A grasp: tool-frame pose (world, m), closed and open finger openings (m), and a score."""
 
@@ -63,8 +90,10 @@ class GraspCandidate:
 
 def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: float = 0.015,
                    yaw_step_deg: float = 10.0, avoid: np.ndarray | None = None,
-                   observed: np.ndarray | None = None, axis: np.ndarray | None = None) -> list[GraspCandidate]:
-    """Ranked top-down grasps on ``grid`` (world frame, z up). ``avoid``: a world point (e.g. a
+                   observed: np.ndarray | None = None, axis: np.ndarray | None = None,
+                   fingers: FingerColumns = WSG50_FINGERS) -> list[GraspCandidate]:
+    """Ranked top-down grasps on ``grid`` (world frame, z up) for a gripper of stroke
+    ``max_opening`` (m) and ``fingers`` (:meth:`FingerColumns.of` a robot's hand). ``avoid``: a world point (e.g. a
     mug's handle keypoint) to keep the gripper away from; candidates far from it rank first.
     ``axis``: a world point on the rim's vertical axis (e.g. a mug's ``top_center`` keypoint);
     default: the centroid of the occupied voxels, which a handle pulls aside (docs/grasping.md).
@@ -79,12 +108,12 @@ def topdown_grasps(grid: OccupancyGrid, *, max_opening: float = 0.11, depth: flo
     if len(idx) == 0:
         return []
     centres = grid.origin + (idx + 0.5) * vs
-    placed = _placed_grasps(grid, centres, max_opening, depth, yaw_step_deg, avoid, observed, axis)
+    placed = _placed_grasps(grid, centres, max_opening, depth, yaw_step_deg, avoid, observed, axis, fingers.width)
     for voxels, extra in ((PIECE_INFLATION_VOXELS, FINGER_PAD), (PIECE_INFLATION_VOXELS, FINGER_PAD / 2), (0.5, 0.0), (0.0, 0.0)):
         pad = vs * (0.71 + voxels) + extra
         found = [g for g, d, opening in placed
-                 if _fingers_free(centres, g.T_world_ee[:3, 3], d, opening, low=g.T_world_ee[2, 3] - FINGER_TIP_BELOW_EE - 0.005,
-                                  pad=pad)]
+                 if _fingers_free(centres, g.T_world_ee[:3, 3], d, opening, low=g.T_world_ee[2, 3] - fingers.tip_below_ee - 0.005,
+                                  pad=pad, fingers=fingers)]
         if found:
             return sorted(found, key=lambda g: -g.score)
     return []
@@ -128,7 +157,7 @@ def rim_wall(grid_inner: float, grid_outer: float, seen: WallSpan | None, ring: 
 
 def _placed_grasps(grid: OccupancyGrid, centres: np.ndarray, max_opening: float, depth: float, yaw_step_deg: float,
                    avoid: np.ndarray | None, observed: np.ndarray | None,
-                   axis: np.ndarray | None) -> list[tuple[GraspCandidate, np.ndarray, float]]:
+                   axis: np.ndarray | None, finger_width: float = FINGER_WIDTH) -> list[tuple[GraspCandidate, np.ndarray, float]]:
     """Every yaw's rim grasp within the stroke, before the finger-room check: the candidate, its
     closing direction (2,) and its open width (m) without the extra approach room. ``centres``:
     the occupied voxels' centres (world, m)."""
@@ -147,7 +176,7 @@ def _placed_grasps(grid: OccupancyGrid, centres: np.ndarray, max_opening: float,
         rel = slab[:, :2] - axis_xy
         along = rel @ d
         across = np.abs(rel @ np.array([-d[1], d[0]]))
-        band = slab[(across <= FINGER_WIDTH / 2) & (along > 0)]
+        band = slab[(across <= finger_width / 2) & (along > 0)]
         if len(band) == 0:
             continue
         s = (band[:, :2] - axis_xy) @ d
@@ -212,7 +241,8 @@ def wall_lean(grid: OccupancyGrid, axis_xy: np.ndarray, avoid: np.ndarray | None
     return float(np.clip(math.atan(slope), -math.radians(LEAN_MAX_DEG), math.radians(LEAN_MAX_DEG)))
 
 
-def _fingers_free(centres: np.ndarray, centre: np.ndarray, d: np.ndarray, open_width: float, low: float, pad: float) -> bool:
+def _fingers_free(centres: np.ndarray, centre: np.ndarray, d: np.ndarray, open_width: float, low: float, pad: float,
+                  fingers: FingerColumns = WSG50_FINGERS) -> bool:
     """No voxel centre within ``pad`` of either open finger's column (from ``low``, below the
     fingertips, up): the voxel's own extent and a planning margin around the finger."""
     near = centres[centres[:, 2] >= low - pad]
@@ -220,7 +250,7 @@ def _fingers_free(centres: np.ndarray, centre: np.ndarray, d: np.ndarray, open_w
     along = rel @ d
     across = np.abs(rel @ np.array([-d[1], d[0]]))
     for side in (1.0, -1.0):
-        lo, hi = sorted((side * open_width / 2, side * (open_width / 2 + FINGER_THICKNESS)))
-        if np.any((along >= lo - pad) & (along <= hi + pad) & (across <= FINGER_WIDTH / 2 + pad)):
+        lo, hi = sorted((side * open_width / 2, side * (open_width / 2 + fingers.thickness)))
+        if np.any((along >= lo - pad) & (along <= hi + pad) & (across <= fingers.width / 2 + pad)):
             return False
     return True

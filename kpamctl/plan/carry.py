@@ -33,6 +33,7 @@ def _carry_load(robot: RobotModel, problem: TrajectoryProblem, timed, obj: Objec
     them (:func:`kpamctl.grasp.hold.carry_load`); None when the object has no material grid or its
     category no mass."""
     from kpamctl.category import CATEGORIES
+    from kpamctl.grasp.hand import Hand
     from kpamctl.grasp.hold import carry_load, mass_properties
 
     if obj.occupancy is None or not obj.occupancy.occupancy.any() or obj.category not in CATEGORIES:
@@ -44,7 +45,9 @@ def _carry_load(robot: RobotModel, problem: TrajectoryProblem, timed, obj: Objec
         return None
     _t, q, qd, qdd = timed.stretches[index].sample(CARRY_SAMPLES_PER_INTERVAL)
     body = mass_properties(obj.occupancy, CATEGORIES[obj.category].mass_kg)
-    return carry_load(robot.ee_pose, q, qd, qdd, body, robot.ee_pose(path[L.grasp]))
+    hand = Hand(robot)  # the robot's own pads and grip forces
+    return carry_load(robot.ee_pose, q, qd, qdd, body, robot.ee_pose(path[L.grasp]), hand.pad_physics(),
+                      lowest=hand.default_grip_force, highest=hand.max_grip_force)
 
 
 CARRY_SLOWDOWNS = (1.5, 2.0, 3.0)

@@ -14,7 +14,7 @@ from kpamctl.errors import PreflightError
 from kpamctl.geometry.distance import CollisionWorld, ObjectState
 from kpamctl.geometry.voxels import cap_cavities
 from kpamctl.grasp.hand import FLIP_ABOUT_APPROACH
-from kpamctl.grasp.topdown import GraspCandidate, topdown_grasps
+from kpamctl.grasp.topdown import FingerColumns, GraspCandidate, topdown_grasps
 from kpamctl.object_model import ObjectModel
 from kpamctl.plan.problem import HAND_OBJECT_MIN, planning_clearance
 from kpamctl.robot.ik import solve_ik
@@ -31,7 +31,6 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     from kpamctl.grasp.antipodal import antipodal_grasps
     from kpamctl.grasp.hand import Hand
     from kpamctl.grasp.hold import GRIP_SAFETY, mass_properties
-    from kpamctl.grasp.pad_physics import MAX_GRIP_FORCE, PAD
     from kpamctl.grasp.surface import grid_surface
 
     if obj.grasps:
@@ -42,7 +41,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     category = CATEGORIES.get(obj.category)
     if approach == "top_down" and category is not None and category.rim_grasp:
         avoid = obj.keypoints.get(category.rim_avoid) if category.rim_avoid else None
-        rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=avoid,
+        rim = topdown_grasps(obj.occupancy, max_opening=robot.max_opening, avoid=avoid, fingers=FingerColumns.of(Hand(robot)),
                              observed=obj.observed_points, axis=obj.keypoints.get(category.rim_axis) if category.rim_axis else None)
         if rim:
             return rim
@@ -64,13 +63,15 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
 
     held = sample(mass)
     if not held and mass is not None and sample(None):
+        hand = Hand(robot)  # the gripper's own force and pads
+        force, pad = hand.max_grip_force, hand.pad_physics()
         raise PreflightError(
             "hold",
             f"no grasp holds the {obj.category}: every grasp the gripper can make leaves gravity's torque about its "
-            f"closing axis above what the pads hold at the gripper's {MAX_GRIP_FORCE:g} N (with a safety factor of {GRIP_SAFETY:g})",
+            f"closing axis above what the pads hold at the gripper's {force:g} N (with a safety factor of {GRIP_SAFETY:g})",
             hint="allow other approaches (grasp.approach: any) so the fingers can close nearer the centre of mass",
-            details={"mass_kg": mass, "grip_force_n": MAX_GRIP_FORCE,
-                     "torque_capacity_nm": PAD.torsion_capacity(MAX_GRIP_FORCE), "safety": GRIP_SAFETY})
+            details={"mass_kg": mass, "grip_force_n": force,
+                     "torque_capacity_nm": pad.torsion_capacity(force), "safety": GRIP_SAFETY})
     return held
 
 

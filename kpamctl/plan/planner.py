@@ -347,7 +347,7 @@ def _success(task: TaskSpec, robot: RobotModel, problem: TrajectoryProblem, resu
         report.violated = ["timing"]
         return PlanResult(None, report)
     t = time.perf_counter()
-    grip_force = DEFAULT_GRIP_FORCE
+    grip_force = robot.gripper.default_grip_force if robot.gripper else DEFAULT_GRIP_FORCE
     timed, load, slower = held_timing(robot, problem, path, dwell, obj, timed)
     if slower > 1.0:
         report.notes.append(f"slowed the trajectory {slower:g} times so that the grip holds the carry")

@@ -246,7 +246,7 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
                 friction: ContactModel, grip_force: float | None, equality: ET.Element, *,
                 root_link: str | None = None, T_world_root: np.ndarray | None = None) -> tuple[GripperDrive, str, tuple[str, ...]]:
     """Bodies, joints, geoms and actuators of the robot under ``world``; returns the gripper drive,
-    the tool-frame site and the finger geoms. ``grip_force`` (N): None for DEFAULT_GRIP_FORCE,
+    the tool-frame site and the finger geoms. ``grip_force`` (N): None for the gripper's default,
     capped by the URDF's finger effort. ``root_link``: export only the subtree from this link,
     fixed at ``T_world_root`` (the gripper alone, for calibration); default the whole robot."""
     where = Path(robot.urdf_path)
@@ -285,7 +285,7 @@ def _robot_tree(world: ET.Element, asset: ET.Element, actuators: ET.Element, rob
         if j.get("name") in ratios and lim is not None:
             efforts.append(float(lim.get("effort", "0")))
     cap = min((e for e in efforts if e > 0), default=DEFAULT_GRIP_FORCE * 2)
-    force = min(DEFAULT_GRIP_FORCE if grip_force is None else grip_force, cap)
+    force = min(gripper.default_grip_force if grip_force is None else grip_force, cap)
     pad_friction = _f(friction.pad_friction(force))
 
     def add_link(parent_el: ET.Element, lname: str, T_parent: np.ndarray, joint: ET.Element | None, finger: bool) -> None:
