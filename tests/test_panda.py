@@ -143,3 +143,15 @@ def test_panda_plan_checks_and_exports(run_cli, tmp_path):
     out = json.loads(ros.read_text())
     assert out["gripper_trajectory"]["joint_names"] == ["panda_finger_joint1", "panda_finger_joint2"]
     assert max(p["positions"][0] for p in out["gripper_trajectory"]["points"]) <= 0.04 + 1e-9
+
+
+def test_viewer_draws_the_panda_from_its_visual_meshes(panda):
+    from kpamctl.viz.robot_visual import visual_meshes
+
+    meshes = visual_meshes(panda, max_triangles=400)
+    assert set(meshes) == {f"panda_link{i}" for i in range(8)} | {"panda_hand", "panda_leftfinger", "panda_rightfinger"}
+    assert all(0 < len(m.triangles) <= 600 for m in meshes.values())
+    lo, hi = meshes["panda_hand"].vertices.min(axis=0), meshes["panda_hand"].vertices.max(axis=0)
+    assert hi[1] - lo[1] == pytest.approx(0.205, abs=0.01)  # the hand is 0.2 m across its y (the closing axis)
+    assert set(panda.hand_links()) >= {"panda_link7", "panda_hand", "panda_leftfinger", "panda_rightfinger", "ee"}
+    assert visual_meshes(RobotModel.builtin("iiwa14_wsg50")) == {}  # no <visual>: drawn from its collision pieces

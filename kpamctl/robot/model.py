@@ -370,6 +370,10 @@ class RobotModel:
         housing and fingers): the ones that may touch a grasped object."""
         return tuple(i for i, p in enumerate(self.collision_pieces) if self._link_body.get(p.link) == self._ee_body)
 
+    def hand_links(self) -> tuple[str, ...]:
+        """Links that move rigidly with the tool frame under ``q`` (last link, gripper, fingers)."""
+        return tuple(n for n, b in self._link_body.items() if b == self._ee_body)
+
     def self_collision_pairs(self) -> tuple[CollisionPair, ...]:
         """Piece-index pairs to check for self-collision: all pairs except pieces on the same moving
         body or on adjacent bodies (this excludes the gripper internals: housing, fingers and the

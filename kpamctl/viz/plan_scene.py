@@ -2,7 +2,8 @@
 
 :func:`plan_scene` reads the spec and the object embedded in a trajectory (``kpamctl.plan.embed``)
 and poses everything at every knot: the scene (its primitives as drawn and its convex collision
-pieces), the robot (its convex collision pieces, by forward kinematics), the object (completed
+pieces), the robot (its URDF's visual meshes where it has them, else its convex collision pieces,
+by forward kinematics: :mod:`kpamctl.viz.robot_visual`), the object (completed
 surface, the pieces the robot is checked against, the envelope the scene is checked against) at
 rest, carried by ``T_world_ee(q)·T_ee_object`` and placed, its keypoints, the place terms'
 targets, the grasp frame, and the witness points of the minimum clearance (Coal, at the knot the
@@ -173,8 +174,14 @@ def _bodies_mesh(bodies) -> TriMesh:
 
 
 def _robot_meshes(traj: Trajectory, world) -> tuple[MovingMesh, MovingMesh]:
-    """(arm, hand) collision pieces at each knot, one rigid part per piece; the hand is what is
-    rigid with the tool frame."""
+    """(arm, hand) at each knot: the URDF's visual meshes, one rigid part per link, when it has
+    any; else the collision pieces, one rigid part per piece. The hand is what is rigid with the
+    tool frame."""
+    from kpamctl.viz.robot_visual import visual_meshes
+
+    visuals = visual_meshes(world.robot)
+    if visuals:
+        return _visual_robot(traj, world.robot, visuals)
     kin = world.robot.kinematics()
     bodies = world.robot_bodies
     local = [shape_mesh(b.shape, b.support) for b in bodies]
@@ -187,6 +194,24 @@ def _robot_meshes(traj: Trajectory, world) -> tuple[MovingMesh, MovingMesh]:
     for ids in ([i for i in range(len(bodies)) if i not in world.hand], sorted(world.hand)):
         mesh = merged(local[i] for i in ids)
         part = np.concatenate([np.full(len(local[i].vertices), j) for j, i in enumerate(ids)]) if ids else np.zeros(0, np.int64)
+        out.append(MovingMesh(mesh.vertices, part.astype(np.int64), poses[:, ids].reshape(len(poses), len(ids), 4, 4), mesh.triangles))
+    return out[0], out[1]
+
+
+def _visual_robot(traj: Trajectory, robot, visuals: dict[str, TriMesh]) -> tuple[MovingMesh, MovingMesh]:
+    """(arm, hand) from the links' visual meshes (link frames), posed at each knot."""
+    kin = robot.kinematics()
+    names = list(visuals)
+    per_knot = []
+    for knot in traj.knots:
+        kin.update(knot.q, knot.gripper, jacobians=False)
+        per_knot.append([kin.frame_pose(n) for n in names])
+    poses = np.array(per_knot)  # T×L×4×4
+    hand = set(robot.hand_links())
+    out = []
+    for ids in ([i for i, n in enumerate(names) if n not in hand], [i for i, n in enumerate(names) if n in hand]):
+        mesh = merged(visuals[names[i]] for i in ids)
+        part = np.concatenate([np.full(len(visuals[names[i]].vertices), j) for j, i in enumerate(ids)]) if ids else np.zeros(0, np.int64)
         out.append(MovingMesh(mesh.vertices, part.astype(np.int64), poses[:, ids].reshape(len(poses), len(ids), 4, 4), mesh.triangles))
     return out[0], out[1]
 
