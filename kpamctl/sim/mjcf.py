@@ -409,7 +409,7 @@ def build_scene(task: TaskSpec, robot: RobotModel, obj: TrueObject, *, timestep:
                 friction: ContactModel = DEFAULT_CONTACT, grip_force: float | None = None, visual: bool = True) -> SimScene:
     """The MJCF scene of ``task`` with ``robot`` and the true object ``obj`` at its start pose;
     ``friction``: the contact model (:mod:`kpamctl.sim.contact_model`); ``grip_force``: the
-    gripper's clamping force (N), default DEFAULT_GRIP_FORCE; ``visual``: include the true mesh for
+    gripper's clamping force (N), default the gripper's ``default_grip_force``; ``visual``: include the true mesh for
     pictures (it has no effect on the physics)."""
     root, asset, world, actuators, equality = _header(f"kpamctl {task.task}", timestep, friction)
 

@@ -73,7 +73,7 @@ class SimOptions:
     ``kpamctl.sim.mjcf.CONTACT_TIMECONST``) creep at 2 ms (measured: 7–11 mm of slip, 0.3–2 mm at 1 ms)."""
     grip_force: float | None = None
     """Clamping force of the gripper (N); None: the trajectory's ``grasp.grip_force`` (what the plan
-    was checked to hold with), else ``kpamctl.grasp.pad_physics.DEFAULT_GRIP_FORCE`` (40 N)."""
+    was checked to hold with), else the gripper's ``GripperSpec.default_grip_force`` (40 N for both built-ins)."""
     friction: Contacts = field(default_factory=Contacts)
     """The contact model (``kpamctl.sim.contact_model.ContactModel``): friction, pad condim and
     torsion, cones, impratio, noslip, contact softness; each value's source in docs/physics.md."""
