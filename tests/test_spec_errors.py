@@ -111,7 +111,7 @@ CASES = {
     ),
     "unknown robot": (
         mutate("robot: iiwa14_wsg50", "robot: iiwa7"),
-        ["4:8: error: $.robot: unknown robot 'iiwa7'; built-in robots: iiwa14_wsg50 (or give {urdf: FILE, ee_frame: NAME})"],
+        ["4:8: error: $.robot: unknown robot 'iiwa7'; built-in robots: iiwa14_wsg50, panda (or give {urdf: FILE, ee_frame: NAME})"],
     ),
     "start with the wrong number of joints": (
         mutate("q: [0, 0.4, 0, -1.4, 0, 1.3, 0]", "q: [0, 0.4, 0, -1.4, 0, 1.3]"),
