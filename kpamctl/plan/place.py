@@ -131,11 +131,39 @@ def place_seeds(task: TaskSpec, keypoints: dict[str, np.ndarray], T_world_grasp:
     else:
         assert anchor_kp is not None  # found together with the target
         pivot = keypoints[anchor_kp]
+    turn = make_transform(turn_onto_axes(task, keypoints, T_world_grasp))
     seeds = []
     for yaw in np.linspace(0, 2 * np.pi, n_yaws, endpoint=False):
-        X = make_transform(rotation_rpy([0, 0, yaw]), target) @ make_transform(translation=-pivot)
+        X = make_transform(rotation_rpy([0, 0, yaw]), target) @ turn @ make_transform(translation=-pivot)
         seeds.append(X @ T_world_grasp)
     return seeds
+
+
+def turn_onto_axes(task: TaskSpec, keypoints: dict[str, np.ndarray], T_world_grasp: np.ndarray) -> np.ndarray:
+    """The rotation (3×3, world) that takes the object's keypoint axis onto the direction the
+    first keypoint-axis place constraint asks for, when it is outside that constraint's tolerance
+    as perceived (identity otherwise: the yaws about the vertical then do). A half turn (an axis
+    asked upside down) goes about the gripper's approach axis made perpendicular to the object's
+    axis: a turn of the wrist; any other, the smallest rotation."""
+    for term in task.constraints:
+        held = TERM_TYPES[term.type].keypoint_axis(term.params)
+        a, b = (keypoints.get(held.start), keypoints.get(held.end)) if held is not None else (None, None)
+        if held is None or a is None or b is None or np.linalg.norm(b - a) < 1e-9:
+            continue
+        axis = (b - a) / np.linalg.norm(b - a)
+        c = float(np.clip(axis @ held.target, -1.0, 1.0))
+        if np.arccos(c) <= held.tolerance:
+            return np.eye(3)
+        if c < -0.999:
+            z = T_world_grasp[:3, 2] - (T_world_grasp[:3, 2] @ axis) * axis
+            if np.linalg.norm(z) < 1e-6:
+                z = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+            z /= np.linalg.norm(z)
+            return 2 * np.outer(z, z) - np.eye(3)  # a half turn about z
+        v = np.cross(axis, held.target)
+        K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+        return np.eye(3) + K + K @ K / (1 + c)
+    return np.eye(3)
 
 
 class PoseKnot:

@@ -211,7 +211,11 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
         report.message = f"no grasp candidate is reachable: none of the {n_candidates} has an IK solution (is the object within the robot's reach?)"
         report.no_grasp = True
         return PlanResult(None, report)
-    for rank, (cand, room) in enumerate(ranked[:max_grasps]):
+    order, screened = list(ranked), False
+    for rank in range(min(max_grasps, n_candidates)):
+        if rank >= len(order):
+            break
+        cand, room = order[rank]
         if time.perf_counter() > deadline:
             break
         if not control.wants_grasp(rank):
@@ -233,6 +237,9 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
             path = initial_path(problem, placed.q) if placed.feasible else None
             if path is not None or seed_path is not None:
                 break
+        if path is None and not screened:  # the first choice leaves no place: rank the rest by the hand's room there
+            screened = True
+            order = order[:1] + screen_for_place(task, robot, world, grasps, order[0][0], bodies, obj.keypoints, hull, report.notes)
         if path is not None:
             path = restart_path(path, (range(0, layout.pregrasp + 1), range(layout.lift, layout.preplace + 1)), restart, robot.lower, robot.upper)
         ik_time += time.perf_counter() - t
@@ -294,6 +301,27 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     report.message = (f"no feasible plan: violated {', '.join(report.violated) or 'constraints'} (largest violation {result.violation:.4g})"
                       + (f"; stopped at the {task.profile['sqp'].get('time_limit_s')} s time limit" if timed_out else ""))
     return PlanResult(None, report)
+
+
+SCREEN_GRASPS = 8
+"""Grasp candidates the place screen measures when the first choice leaves no place."""
+
+
+def screen_for_place(task: TaskSpec, robot, world, grasps: list, tried, bodies, keypoints: dict[str, np.ndarray],
+                     hull: np.ndarray, notes: list[str]) -> list[tuple[Any, float]]:
+    """The reachable candidates other than ``tried`` (each with its finger room), those whose
+    place leaves the hand room first (in finger-room order), then by that room
+    (:mod:`kpamctl.plan.place_screen`); a note says so when the order changed."""
+    from kpamctl.plan.place_screen import place_room
+
+    rest = [(c, r) for c, r in rank_by_finger_room(grasps, robot, world, bodies, enough=len(grasps), q_start=task.start_q)
+            if not np.allclose(c.T_world_ee, tried.T_world_ee, atol=1e-9)][:SCREEN_GRASPS]
+    rooms = [place_room(task, robot, world, c.T_world_ee, c.width, bodies, keypoints, hull, task.start_q).margin for c, _ in rest]
+    ranked = sorted(range(len(rest)), key=lambda i: (rooms[i] < 0, -rooms[i] if rooms[i] < 0 else i))
+    if ranked != list(range(len(rest))):
+        notes.append(f"the first grasp left no place; the other {len(rest)} ranked by the hand's room at their place "
+                     f"(best {max(rooms, default=float('-inf')) * 1000:+.0f} mm beyond the clearance)")
+    return [rest[i] for i in ranked]
 
 
 def _fill_residuals(report: PlanReport, problem: TrajectoryProblem, result: SQPResult) -> None:

@@ -1,0 +1,41 @@
+# Turn a never-seen mug upside down onto a drying board (a reorienting task, YAML only): taken
+# across its body from the side, turned over by the wrist, and stood on its rim on the board.
+# Lengths in metres, angles as each field says.
+version: 1
+task: mug_upside_down
+description: Pick a mug from the table and stand it upside down on the drying board.
+category: mug
+keypoints: [bottom_center, top_center, handle_center]
+robot: iiwa14_wsg50
+start: {q: [0.0, 0.4, 0.0, -1.4, 0.0, 1.3, 0.0]}
+
+scene:
+  table:
+    box: {size: [0.9, 1.2, 0.04]}
+    pose: {xyz: [0.65, 0.0, -0.02]}
+  board:
+    box: {size: [0.24, 0.24, 0.02]}
+    pose: {xyz: [0.55, 0.35, 0.01]}
+
+workspace: {min: [0.45, -0.30, 0.0], max: [0.70, 0.05, 0.20]}
+
+# a rim grasp from above cannot turn the mug over: take it across the body from the side
+grasp: {approach: side, pregrasp_offset: 0.10}
+
+place:
+  approach: {direction: [0, 0, -1], distance: 0.06}   # lowered onto the board from above
+  constraints:
+    # upside down: the bottom -> top axis pointing down, within 10 degrees
+    - {type: keypoint_axis_alignment, from: bottom_center, to: top_center, target_axis: [0, 0, -1], tolerance_deg: 10}
+    # the rim's centre 15 mm above the middle of the board (released from there), within 3 cm in its plane
+    - {type: point_to_point, keypoint: top_center, target: board.top_center, offset: [0, 0, 0.015], tolerance: [0.03, 0.03, 0.006]}
+    # standing on the board: the lowest point of the mug (its rim) within 2 cm above it
+    - {type: support, plane: board.top_center, tolerance: 0.02}
+
+# the fingers hold the body a little below the rim (a side grasp must clear the table by 1 cm), so
+# with the mug turned over they come down close to the board: 5 mm of clearance between them
+clearance:
+  min_distance: 0.01
+  pairs:
+    - {between: [robot, board], min_distance: 0.005}
+trajectory: {knots: 30, profile: sqp_default}
