@@ -13,9 +13,11 @@ scene:
   table:
     box: {size: [0.9, 1.2, 0.04]}
     pose: {xyz: [0.65, 0.0, -0.02]}
+  # a drying board raised 12 cm on a stand 12 cm deep: the wrist, held level behind a mug turned
+  # over on it, passes in front of the stand instead of into it
   board:
-    box: {size: [0.24, 0.24, 0.02]}
-    pose: {xyz: [0.55, 0.35, 0.01]}
+    box: {size: [0.12, 0.30, 0.12]}
+    pose: {xyz: [0.60, 0.33, 0.06]}
 
 workspace: {min: [0.45, -0.30, 0.0], max: [0.70, 0.05, 0.20]}
 
@@ -38,4 +40,4 @@ clearance:
   min_distance: 0.01
   pairs:
     - {between: [robot, board], min_distance: 0.005}
-trajectory: {knots: 30, profile: sqp_default}
+trajectory: {knots: 30, profile: sqp_reorient}

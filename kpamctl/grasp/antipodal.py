@@ -74,6 +74,10 @@ from kpamctl.grasp.antipodal_frame import (  # noqa: F401
 
 APPROACH_CONES_DEG = {"top_down": 25.0, "side": 20.0, "any": 180.0}
 """Degrees: ``top_down`` approaches within this of straight down, ``side`` within this of horizontal."""
+POINT_SHARE = {"top_down": 1.0, "side": 0.5, "any": 0.25}
+"""Share of ``n_samples`` surface points sampled per approach: a side closing line is tried with four
+approaches (both ways, level and tilted down) and an ``any`` one with eight, a top-down one with
+one, so that each evaluates a similar number of frames (a frame costs milliseconds)."""
 TILT_DEG = 12.5
 """Extra approach tilts tried about the closing line (±), inside the cone."""
 NMS_DISTANCE = 0.01
@@ -151,8 +155,13 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)
     rng = np.random.default_rng(seed)
-    picks = rng.choice(usable, size=min(n_samples, len(usable)), replace=False) if len(usable) else usable
+    n_points = max(1, int(round(n_samples * POINT_SHARE[approach])))
+    picks = rng.choice(usable, size=min(n_points, len(usable)), replace=False) if len(usable) else usable
     found: list[_Frame] = []
+
+    def palm_blocked(T: np.ndarray) -> bool:  # such a grasp fails in _lift_clear whatever its evaluation
+        return bool(scene) and not _palm_room(ctx, T, scene, clearance)
+
     for i in np.sort(picks):
         p, n = surface.points[i], surface.normals[i]
         x = -n / np.linalg.norm(n)
@@ -163,10 +172,10 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
         bases, tilted = _approach_frames(x, approach, cone)
         for t in exits:
             for R in bases:
-                made = ctx.evaluate(p + 0.5 * t * x, R)
+                made = ctx.evaluate(p + 0.5 * t * x, R, veto=palm_blocked)
                 if isinstance(made, str) and made == _HAND_OBJECT:  # tilting the approach about the closing line may clear it
                     for R2 in tilted(R):
-                        made = ctx.evaluate(p + 0.5 * t * x, R2)
+                        made = ctx.evaluate(p + 0.5 * t * x, R2, veto=palm_blocked)
                         if isinstance(made, _Frame):
                             break
                 if isinstance(made, _Frame):
@@ -217,11 +226,26 @@ def _lift_clear(ctx: "_Context", frame: "_Frame", scene: Sequence[Body], clearan
     pads are longer than most contacts need), re-evaluated, whose hand keeps ``clearance`` from the
     scene; None when no such move works."""
     T = frame.T
+    def palm_meets(Tf: np.ndarray) -> bool:  # then the whole hand does: no need to evaluate the grasp
+        return not _scene_clear(Tf, ctx.hand, frame.opening, scene, clearance, ctx.offset, palm_only=True)
+
     for lift in np.arange(0.0, LIFT_MAX + 1e-9, LIFT_STEP):
-        f = frame if lift == 0.0 else ctx.evaluate(T[:3, 3] - lift * T[:3, 2], T[:3, :3])
+        f = frame if lift == 0.0 else ctx.evaluate(T[:3, 3] - lift * T[:3, 2], T[:3, :3], veto=palm_meets)
         if isinstance(f, _Frame) and _scene_clear(f.T, ctx.hand, f.opening, scene, clearance, ctx.offset):
             return f
     return None
+
+
+def _palm_room(ctx: "_Context", T_grasp: np.ndarray, scene: Sequence[Body], clearance: Clearance) -> bool:
+    """Whether the palm (the hand less its fingers, which the opening does not move) keeps
+    ``clearance`` from the scene at some lift :func:`_lift_clear` may try for the grasp
+    ``T_grasp`` (4×4, world): when at none, the grasp fails there whatever its evaluation."""
+    T = T_grasp.copy()
+    for lift in np.arange(0.0, LIFT_MAX + 1e-9, LIFT_STEP):
+        T[:3, 3] = T_grasp[:3, 3] - lift * T_grasp[:3, 2]
+        if _scene_clear(T, ctx.hand, ctx.hand.max_opening, scene, clearance, ctx.offset, palm_only=True):
+            return True
+    return False
 
 
 def _count(reasons: dict[str, int], why: str) -> None:
@@ -268,7 +292,7 @@ def _approach_frames(x: np.ndarray, approach: str, cone: float):
             bases = [np.array([math.cos(a), math.sin(a), 0.0]) for a in np.radians(np.arange(0.0, 360.0, 45.0))]
         else:
             s = side / np.linalg.norm(side)
-            bases = [s, -s]
+            bases = [s, _tilted_down(s, x), -s, _tilted_down(-s, x)]
         ok = lambda z: abs(float(z[2])) <= math.sin(cone) + 1e-12  # noqa: E731
     else:
         ref = down if abs(x @ down) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -293,6 +317,16 @@ def _approach_frames(x: np.ndarray, approach: str, cone: float):
     return [frame(z) for z in bases if ok(z)], tilted
 
 
+def _tilted_down(z: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The approach ``z`` turned about the closing axis ``x`` by TILT_DEG towards straight down: a
+    side grasp from a little above keeps the wrist that much higher over the support (for a
+    grasp low on a short object, the difference between the wrist clearing the table and not)."""
+    w = np.cross(z, x)
+    t = math.radians(TILT_DEG) * (1.0 if w[2] > 0 else -1.0)
+    zt = z * math.cos(t) - w * math.sin(t)
+    return zt / np.linalg.norm(zt)
+
+
 class _Suppressor:
     """Non-maximum suppression over grasps taken best first: a grasp within NMS_DISTANCE and
     NMS_ANGLE_DEG of a kept one (a 180° turn about the approach counts as the same) is a duplicate."""
@@ -312,9 +346,11 @@ class _Suppressor:
         self.zs = np.vstack([self.zs, f.T[:3, 2]])
 
 
-def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body], clearance: Clearance, offset: float) -> bool:
+def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body], clearance: Clearance, offset: float,
+                 palm_only: bool = False) -> bool:
     """Every hand piece at least ``clearance`` (m; or ``clearance(body)``) from every scene body at the grasp, halfway
-    along the approach and at the pregrasp pose."""
+    along the approach and at the pregrasp pose. ``palm_only``: only the pieces that do not move with
+    the opening (a check that holds whatever ``opening`` is)."""
     request = coal.DistanceRequest()
     result = coal.DistanceResult()
     needs = [clearance(body) if callable(clearance) else clearance for body in scene]
@@ -323,6 +359,8 @@ def _scene_clear(T: np.ndarray, hand: Hand, opening: float, scene: Sequence[Body
         Tp = T.copy()
         Tp[:3, 3] -= s * offset * T[:3, 2]
         for box, piece in zip(boxes, hand.pieces(opening)):
+            if palm_only and box.finger:
+                continue
             corners = np.array([[a, b, c] for a in (box.lo[0], box.hi[0]) for b in (box.lo[1], box.hi[1]) for c in (box.lo[2], box.hi[2])])
             world = corners @ Tp[:3, :3].T + Tp[:3, 3]
             plo, phi = world.min(axis=0), world.max(axis=0)

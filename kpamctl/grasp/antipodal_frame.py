@@ -9,6 +9,7 @@ globals at call time (and re-exported by :mod:`kpamctl.grasp.antipodal`). ``_Con
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -66,6 +67,7 @@ SOLE_PENALTY = 5.0
 """Ranking cost added to such a grasp: more than the other terms together but below UNSAFE_PENALTY."""
 _NO_HOLD = "gravity's torque about the closing axis exceeds what the pads hold"
 _HAND_OBJECT = "hand meets the object"
+HAND_SCENE = "hand meets the scene"
 
 
 def _jitters() -> tuple[np.ndarray, ...]:
@@ -144,9 +146,10 @@ class _Context:
         self.finger_gap = float(finger.hi[0] - finger.lo[0]) + self.min_clear + self.hand_pad
         """m: material runs closer than this along the closing line are one (a finger cannot go between)."""
 
-    def evaluate(self, c: np.ndarray, R: np.ndarray) -> _Frame | str:
+    def evaluate(self, c: np.ndarray, R: np.ndarray, veto: Callable[[np.ndarray], bool] | None = None) -> _Frame | str:
         """The grasp with tool rotation ``R`` (columns x, y, z in the world) on the closing line
-        through ``c``, or why there is none.
+        through ``c``, or why there is none. ``veto``: given the centred tool pose (4×4, world)
+        before the pads are evaluated, True rejects it ("hand meets the scene").
 
         The closed fingers squeeze the run of material between the pads (joined across gaps a
         finger cannot enter) nearest ``c``; the grasp is centred on it. The open fingers must pass
@@ -176,6 +179,8 @@ class _Context:
         T = np.eye(4)
         T[:3, :3] = R
         T[:3, 3] = c
+        if veto is not None and veto(T):
+            return HAND_SCENE
         contacts = pad_contacts(self.surface, T, pad, opening, PATCH_VOXELS * vs)
         if contacts is None:
             return "a pad meets no surface facing it"

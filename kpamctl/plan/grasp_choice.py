@@ -6,6 +6,7 @@ the open hand's room (docs/grasping.md)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import numpy as np
 
@@ -97,26 +98,35 @@ def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray
 
 
 def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: CollisionWorld, bodies,
-                        enough: int = 3, q_start: np.ndarray | None = None) -> list[tuple[GraspCandidate, float]]:
+                        enough: int = 3, q_start: np.ndarray | None = None,
+                        arm_clearance: Callable[[str, str], float] | None = None) -> list[tuple[GraspCandidate, float]]:
     """Candidates with the room (m) between the open hand and the object at the grasp pose, those
     with at least HAND_OBJECT_MIN first (in their own order), then the rest by room; unreachable
     grasps are dropped, and each is turned to its finger-swapped twin when that needs less joint
-    motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found."""
+    motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found.
+    ``arm_clearance`` (labels → m, e.g. ``TaskSpec.required_clearance`` near the place): grasps
+    whose IK solution brings an arm link (not the hand, which the sampler keeps clear) closer than
+    that to the scene come last, by room — a side grasp low on a short object puts the wrist into
+    the table; the trajectory optimisation may still move the elbow clear, so they are kept."""
     kin = robot.kinematics()
     obj = ObjectState(tuple(bodies))
     roomy: list[tuple[GraspCandidate, float]] = []
     tight: list[tuple[GraspCandidate, float]] = []
+    blocked: list[tuple[GraspCandidate, float]] = []
     for cand in grasps:
         found = reachable_grasp(robot, cand, q_start)
         if found is None:
             continue
         cand, q = found
-        if any(np.allclose(cand.T_world_ee, kept.T_world_ee, atol=1e-9) for kept, _ in (*roomy, *tight)):
+        if any(np.allclose(cand.T_world_ee, kept.T_world_ee, atol=1e-9) for kept, _ in (*roomy, *tight, *blocked)):
             continue  # both turns of one grasp were candidates: keep the one chosen once
         kin.update(q, cand.open_width)
-        rows = [r.distance for r in world.query(kin, obj, margin=0.05) if r.a in world.hand_labels and r.b.startswith("object/")]
-        room = min(rows, default=0.05)
-        (roomy if room >= HAND_OBJECT_MIN else tight).append((cand, room))
+        rows = world.query(kin, obj, margin=0.05)
+        room = min((r.distance for r in rows if r.a in world.hand_labels and r.b.startswith("object/")), default=0.05)
+        arm_hits = arm_clearance is not None and any(
+            r.distance < arm_clearance(r.a, r.b) for r in rows
+            if r.a not in world.hand_labels and not r.b.startswith(("object/", "robot/")))
+        (blocked if arm_hits else roomy if room >= HAND_OBJECT_MIN else tight).append((cand, room))
         if len(roomy) >= enough:
             break
-    return roomy + sorted(tight, key=lambda cr: -cr[1])
+    return roomy + sorted(tight, key=lambda cr: -cr[1]) + sorted(blocked, key=lambda cr: -cr[1])

@@ -204,7 +204,8 @@ def plan(task: TaskSpec, obj: ObjectModel, *, max_grasps: int = 3, save_qp: str 
     ik_time = sqp_time = 0.0
     t = time.perf_counter()
     n_candidates = len(grasps)
-    ranked = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps, q_start=task.start_q)
+    ranked = rank_by_finger_room(grasps, robot, world, bodies, enough=max_grasps, q_start=task.start_q,
+                                 arm_clearance=lambda a, b: task.required_clearance(a, b, False))
     ik_time += time.perf_counter() - t
     if not ranked:
         report.times["ik"] = ik_time
