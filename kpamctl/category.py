@@ -50,6 +50,10 @@ class Category:
     rim_axis: str | None = None
     """A keypoint on the axis rim grasps turn about (a mug's rim centre), or None: the completed
     voxels' centroid then."""
+    body_grasp_avoid: str | None = None
+    """A keypoint that grasps across the body do not close towards (a mug's handle: fingers closing
+    along it squeeze the handle with the body), or None. Its horizontal direction is taken from
+    ``rim_axis`` (else the centroid); :data:`kpamctl.grasp.antipodal.AVOID_DEG` says how far."""
     generator: str = ""
     """``module:function`` of the procedural generator: ``function(seed: int, world: str)`` returns
     a :class:`kpamctl.synth.instance.Instance` of this category; "" for a category with none (its
@@ -80,6 +84,7 @@ CATEGORIES: dict[str, Category] = {
         rim_grasp=True,
         rim_avoid="handle_center",
         rim_axis="top_center",
+        body_grasp_avoid="handle_center",
         generator="kpamctl.synth.mug:make_mug",
         template="kpamctl.synth.mug:template_mug",
     ),
@@ -125,7 +130,7 @@ def category_problems(category: Category) -> list[str]:
         out.append(f"extent_m {category.extent_m} is not an increasing pair of non-negative sizes")
     if not category.mass_kg > 0.0 or not category.voxel_size_m > 0.0:
         out.append("mass_kg and voxel_size_m must be positive")
-    for field_name in ("rim_avoid", "rim_axis"):
+    for field_name in ("rim_avoid", "rim_axis", "body_grasp_avoid"):
         ref = getattr(category, field_name)
         if ref is not None and ref not in category.keypoints:
             out.append(f"{field_name} {ref!r} is not one of its keypoints")

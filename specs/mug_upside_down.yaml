@@ -27,12 +27,21 @@ grasp: {approach: side, pregrasp_offset: 0.10}
 place:
   approach: {direction: [0, 0, -1], distance: 0.06}   # lowered onto the board from above
   constraints:
-    # upside down: the bottom -> top axis pointing down, within 10 degrees
-    - {type: keypoint_axis_alignment, from: bottom_center, to: top_center, target_axis: [0, 0, -1], tolerance_deg: 10}
-    # the rim's centre 15 mm above the middle of the board (released from there), within 3 cm in its plane
-    - {type: point_to_point, keypoint: top_center, target: board.top_center, offset: [0, 0, 0.015], tolerance: [0.03, 0.03, 0.006]}
+    # upside down: the bottom -> top axis pointing down, within 6 degrees (the rim's low side then
+    # drops at most 5 mm below its centre for a 10 cm rim)
+    - {type: keypoint_axis_alignment, from: bottom_center, to: top_center, target_axis: [0, 0, -1], tolerance_deg: 6}
+    # released with the rim's centre 10-30 mm above the board (short mugs are held close to the rim,
+    # so the fingers need the room), within 3 cm of its middle in its plane
+    - {type: point_to_point, keypoint: top_center, target: board.top_center, offset: [0, 0, 0.02], tolerance: [0.03, 0.03, 0.01]}
     # standing on the board: the lowest point of the mug (its rim) within 2 cm above it
     - {type: support, plane: board.top_center, tolerance: 0.02}
+
+# while it is turned over, the mug stays well above the table: both ends of its axis 7-7.5 cm up
+# (a body up to 6.5 cm in radius then clears the table by the clearance)
+transfer:
+  constraints:
+    - {type: point_to_plane, keypoint: bottom_center, target: [0, 0, 0.075], plane_normal: [0, 0, 1], tolerance: 0.005, side: above}
+    - {type: point_to_plane, keypoint: top_center, target: [0, 0, 0.075], plane_normal: [0, 0, 1], tolerance: 0.005, side: above}
 
 # the fingers hold the body a little below the rim (a side grasp must clear the table by 1 cm), so
 # with the mug turned over they come down close to the board: 5 mm of clearance between them
@@ -40,4 +49,4 @@ clearance:
   min_distance: 0.01
   pairs:
     - {between: [robot, board], min_distance: 0.005}
-trajectory: {knots: 30, profile: sqp_reorient}
+trajectory: {knots: 40, profile: sqp_reorient}

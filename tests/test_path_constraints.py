@@ -63,14 +63,18 @@ def test_only_terms_about_the_held_pose_are_path_constraints(tmp_path, run_cli):
     assert f"typo.yaml:{line}:" in result.err
 
 
-def test_rows_at_every_knot_of_the_carry_with_finite_difference_jacobians(tmp_path):
+def test_rows_at_every_knot_of_the_carry_and_between_them_with_finite_difference_jacobians(tmp_path):
     task = load_task(_spec(tmp_path, UPRIGHT % 15, HIGH % 0.1))
     problem, x = initial_problem(task)
     lin = problem.linearize(x)
     L = problem.layout
     rows = [i for i, label in enumerate(lin.ineq_labels) if "$.transfer.constraints[" in label]
-    knots = {int(lin.ineq_labels[i].rsplit("knot ", 1)[1]) for i in rows}
-    assert knots == set(L.transfer_knots()) and L.lift < L.preplace
+    at_knots = {int(lin.ineq_labels[i].rsplit("knot ", 1)[1]) for i in rows if "between" not in lin.ineq_labels[i]}
+    assert at_knots == set(L.transfer_knots()) and L.lift < L.preplace
+    between = {tuple(int(n) for n in lin.ineq_labels[i].rsplit("between knots ", 1)[1].split(" and "))
+               for i in rows if "between" in lin.ineq_labels[i]}
+    carry = list(L.transfer_knots())
+    assert between == set(zip(carry[:-1], carry[1:]))  # the middle of every segment of the carry
     G = lin.ineq_jac.toarray() if hasattr(lin.ineq_jac, "toarray") else np.asarray(lin.ineq_jac)
     fd = np.zeros((len(rows), len(x)))
     h = 1e-6

@@ -87,3 +87,35 @@ def test_term_jacobian_matches_finite_differences(setup, role, params):
             assert plus.shape == rows.values.shape, "active set changed under a tiny step"
             fd[:, i] = (plus - minus) / (2 * H)
         np.testing.assert_allclose(rows.jac, fd, atol=5e-5)
+
+
+@pytest.mark.parametrize("params, shrink", [
+    # a plane bound: the band loses the keypoint's expected error (m)
+    ({"type": "point_to_plane", "keypoint": "bottom_center", "target": [0, 0, 0.15], "plane_normal": [0, 0, 1], "tolerance": 0.01, "side": "above"},
+     lambda errors, kp: errors["bottom_center"]),
+    # an axis: the cone loses atan((e_from + e_to) / length) — seen in the cosine row, cos(tol) - a.t
+    ({"type": "keypoint_axis_alignment", "from": "bottom_center", "to": "top_center", "target_axis": [0, 0, 1], "tolerance_deg": 20},
+     None),
+])
+def test_constraints_keep_the_keypoints_expected_errors_in_reserve(setup, params, shrink):
+    task, robot, world, obj, keypoints, hull, T_ee_object, q = setup
+    term = TERM_TYPES[params["type"]](TermSpec(params["type"], "constraint", params, "$.test"), task)
+    kin = robot.kinematics()
+    kin.update(q)
+    errors = {"bottom_center": 0.003, "top_center": 0.002}
+    plain = term.evaluate(HeldKnot(kin, task, T_ee_object, keypoints, hull, world, obj, margin=0.3))
+    held = term.evaluate(HeldKnot(kin, task, T_ee_object, keypoints, hull, world, obj, margin=0.3, keypoint_errors=errors))
+    if shrink is not None:
+        np.testing.assert_allclose(held.values - plain.values, shrink(errors, keypoints), atol=1e-12)
+    else:
+        tol = np.radians(20.0)
+        reserve = np.arctan2(0.005, 0.1)  # the keypoints are 0.1 m apart
+        np.testing.assert_allclose(held.values[-1] - plain.values[-1], np.cos(tol - reserve) - np.cos(tol), atol=1e-12)
+        assert held.values[0] > plain.values[0]  # the square rows shrink too
+    # a huge error still leaves a fifth of the tolerance
+    huge = term.evaluate(HeldKnot(kin, task, T_ee_object, keypoints, hull, world, obj, margin=0.3,
+                                  keypoint_errors={"bottom_center": 1.0, "top_center": 1.0}))
+    if shrink is not None:
+        np.testing.assert_allclose(huge.values - plain.values, 0.8 * 0.01, atol=1e-12)
+    else:
+        np.testing.assert_allclose(huge.values[-1] - plain.values[-1], np.cos(0.2 * tol) - np.cos(tol), atol=1e-12)

@@ -74,6 +74,11 @@ from kpamctl.grasp.antipodal_frame import (  # noqa: F401
 
 APPROACH_CONES_DEG = {"top_down": 25.0, "side": 20.0, "any": 180.0}
 """Degrees: ``top_down`` approaches within this of straight down, ``side`` within this of horizontal."""
+AVOID_DEG = 45.0
+"""Degrees: closing lines keep at least this far (horizontally) from the direction of the part
+grasps across the body avoid (``Category.body_grasp_avoid``). A mug's handle spans about ±20°
+around the body at its root and a pad about ±15°, so at 45° the pads land clear of it with ~10°
+for the perceived handle's direction error."""
 POINT_SHARE = {"top_down": 1.0, "side": 0.5, "any": 0.25}
 """Share of ``n_samples`` surface points sampled per approach: a side closing line is tried with four
 approaches (both ways, level and tilted down) and an ``any`` one with eight, a top-down one with
@@ -123,7 +128,8 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
                      q_ref: np.ndarray | None = None, n_samples: int = 300, seed: int = 0,
                      max_candidates: int = 8, max_ik: int = 16, reasons: dict[str, int] | None = None,
                      sole_top_z: float | None = None, mass: float | None = None,
-                     grip_force: float = MAX_GRIP_FORCE, com: np.ndarray | None = None) -> list[AntipodalGrasp]:
+                     grip_force: float = MAX_GRIP_FORCE, com: np.ndarray | None = None,
+                     avoid_direction: np.ndarray | None = None) -> list[AntipodalGrasp]:
     """Antipodal grasps on the occupancy ``grid`` (world, z up) for ``hand``, best first.
 
     ``surface``: the object's surface samples (default: the grid's exposed faces). ``approach``:
@@ -135,7 +141,9 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     just under it rank after the others (:data:`SOLE_BELOW`). ``mass`` (kg): with it, a grasp is kept
     only when the pads pressing with ``grip_force`` (N) hold gravity's torque about its closing axis,
     the object's centre of mass at ``com`` (m, world; default: the grid's centroid), with
-    :data:`~kpamctl.grasp.hold.GRIP_SAFETY` times over; grasps nearer it rank first. Deterministic for a given ``seed``."""
+    :data:`~kpamctl.grasp.hold.GRIP_SAFETY` times over; grasps nearer it rank first.
+    ``avoid_direction`` (horizontal unit vector, world): closing lines whose horizontal part lies
+    within :data:`AVOID_DEG` of it (either way) are not sampled. Deterministic for a given ``seed``."""
     if approach not in APPROACH_CONES_DEG:
         raise ValueError(f"grasp approach must be one of {', '.join(APPROACH_CONES_DEG)}, got {approach!r}")
     occ = np.asarray(grid.occupancy, dtype=bool)
@@ -154,6 +162,10 @@ def sample_antipodal(grid: OccupancyGrid, hand: Hand, *, surface: Surface | None
     cone = math.radians(APPROACH_CONES_DEG[approach])
     usable = np.flatnonzero(_closing_ok(-surface.normals, approach, cone))
     reasons["normal outside the approach cone"] = len(surface.points) - len(usable)
+    if avoid_direction is not None:
+        keep = _off_direction(-surface.normals[usable], np.asarray(avoid_direction, float))
+        reasons["closing towards the part to avoid"] = int((~keep).sum())
+        usable = usable[keep]
     rng = np.random.default_rng(seed)
     n_points = max(1, int(round(n_samples * POINT_SHARE[approach])))
     picks = rng.choice(usable, size=min(n_points, len(usable)), replace=False) if len(usable) else usable
@@ -315,6 +327,16 @@ def _approach_frames(x: np.ndarray, approach: str, cone: float):
         return out
 
     return [frame(z) for z in bases if ok(z)], tilted
+
+
+def _off_direction(x: np.ndarray, avoid: np.ndarray) -> np.ndarray:
+    """Which closing directions (N×3) have a horizontal part at least AVOID_DEG from ±``avoid``
+    (horizontal unit vector); nearly vertical ones (a horizontal part under 0.3) all pass."""
+    h = x.copy()
+    h[:, 2] = 0.0
+    n = np.linalg.norm(h, axis=1)
+    cos = np.abs(h @ avoid) / np.maximum(n, 1e-12)
+    return (n < 0.3) | (cos <= math.cos(math.radians(AVOID_DEG)))
 
 
 def _tilted_down(z: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -53,6 +53,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     mass = CATEGORIES[obj.category].mass_kg if obj.category in CATEGORIES else None
     # the centre of mass of the completed shape's material (its walls, not the capped envelope)
     com = mass_properties(obj.occupancy, 1.0).com if obj.occupancy.occupancy.any() else None
+    avoid_direction = _avoid_direction(obj, category, com)
 
     def sample(hold_mass: float | None) -> list[GraspCandidate]:
         return antipodal_grasps(
@@ -61,7 +62,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
             scene=world.static if world is not None else (),
             clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
             q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z, mass=hold_mass,
-            com=com)
+            com=com, avoid_direction=avoid_direction)
 
     held = sample(mass)
     if not held and mass is not None and sample(None):
@@ -73,6 +74,23 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
             details={"mass_kg": mass, "grip_force_n": MAX_GRIP_FORCE,
                      "torque_capacity_nm": PAD.torsion_capacity(MAX_GRIP_FORCE), "safety": GRIP_SAFETY})
     return held
+
+
+def _avoid_direction(obj: ObjectModel, category, com: np.ndarray | None) -> np.ndarray | None:
+    """The horizontal unit direction (world) from the object's axis (its ``rim_axis`` keypoint,
+    else ``com``) to the keypoint its body grasps keep off (``Category.body_grasp_avoid``), or None
+    when the category names none, the object lacks it, or it lies on the axis."""
+    name = category.body_grasp_avoid if category is not None else None
+    if name is None or name not in obj.keypoints:
+        return None
+    axis_point = obj.keypoints.get(category.rim_axis) if category.rim_axis else None
+    origin = axis_point if axis_point is not None else com
+    if origin is None:
+        return None
+    d = np.asarray(obj.keypoints[name], float) - np.asarray(origin, float)
+    d[2] = 0.0
+    n = float(np.linalg.norm(d))
+    return d / n if n > 1e-6 else None
 
 
 def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray | None) -> tuple[GraspCandidate, np.ndarray] | None:

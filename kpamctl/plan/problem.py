@@ -170,6 +170,10 @@ class TrajectoryProblem:
         self.openings = self._openings()
         self._kins = {k: robot.kinematics() for k in range(layout.n_knots)}
         self._kins[0].update(self.q_start, self.openings[0])
+        carry = list(layout.transfer_knots()) if self.path_terms else []
+        self._path_segments = list(zip(carry[:-1], carry[1:]))
+        """Consecutive carry knots whose middle the path constraints also hold at."""
+        self._mid_kins = {a: robot.kinematics() for a, _ in self._path_segments}
         self._build_quadratic()
         self._build_linear(max_step)
         self._line_targets()
@@ -274,6 +278,8 @@ class TrajectoryProblem:
     def _update(self, x: np.ndarray) -> None:
         for k in range(1, self.layout.n_knots):
             self._kins[k].update(self.q_of(x, k), self.openings[k])
+        for a, b in self._path_segments:
+            self._mid_kins[a].update(0.5 * (self.q_of(x, a) + self.q_of(x, b)), self.openings[a])
 
     def place_knot(self) -> HeldKnot:
         """The held object at the place knot (after ``linearize``/``values``)."""
@@ -300,12 +306,23 @@ class TrajectoryProblem:
             lin = term.evaluate(place)
             res.add(lin.values, [(bP, lin.jac)], term.label)
         T_placed = place.T_world_object
-        # path constraints at every knot of the carry, tightened by PATH_BUFFER for between the knots
+        # path constraints at every knot of the carry and in the middle of each segment between two
+        # (the joint path's midpoint, where it bulges furthest from the knots), tightened by
+        # PATH_BUFFER for the rest of the way between them
         for k in L.transfer_knots() if self.path_terms else ():
-            held = HeldKnot(self._kins[k], self.task, self.grasp.T_ee_object, self.keypoints, self.hull)
+            held = HeldKnot(self._kins[k], self.task, self.grasp.T_ee_object, self.keypoints, self.hull,
+                            keypoint_errors=self.keypoint_errors)
             for term in self.path_terms:
                 path_rows = term.evaluate(held)
                 ineq.add(path_rows.values + PATH_BUFFER, [(self.block[k], path_rows.jac)], f"{term.label}|knot {k}")
+        for a, b in self._path_segments:
+            held = HeldKnot(self._mid_kins[a], self.task, self.grasp.T_ee_object, self.keypoints, self.hull,
+                            keypoint_errors=self.keypoint_errors)
+            for term in self.path_terms:
+                path_rows = term.evaluate(held)  # ∂/∂q_a = ∂/∂q_b = half the midpoint's Jacobian
+                half = 0.5 * path_rows.jac
+                ineq.add(path_rows.values + PATH_BUFFER, [(self.block[a], half), (self.block[b], half)],
+                         f"{term.label}|between knots {a} and {b}")
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
             kin = self._kins[k]

@@ -3,6 +3,8 @@
 a = (p_to − p_from)/‖·‖. Constraint: the components of a across t within ±sin(tol)/√2 (the square
 inscribed in the cone, conservative, linear in a, well linearised near the target) and
 cos(tol) − a·t ≤ 0 (a gradient far from it); for tolerances of 90° and more, the cosine row only. Cost: w(1 − a·t) = (w/2)‖a − t‖² (residual √(w/2)(a − t)).
+As a constraint the tolerance is shrunk by atan((e_from + e_to)/‖p_to − p_from‖), the two
+keypoints' expected perception errors e (m), so that the true axis lands inside it too.
 """
 
 from __future__ import annotations
@@ -14,12 +16,14 @@ import numpy as np
 from kpamctl.terms.base import AtRest, HintContext, KeypointAxis, PlaceKnot, Problem, Rows, SpecContext, TermType, as_rows, unit
 
 
-def axis_rows(term: TermType, a: np.ndarray, Ja: np.ndarray, target: np.ndarray, nq: int) -> Rows:
-    """Rows of an alignment between a unit axis ``a`` (Jacobian ``Ja``) and ``target``."""
+def axis_rows(term: TermType, a: np.ndarray, Ja: np.ndarray, target: np.ndarray, nq: int, reserve: float = 0.0) -> Rows:
+    """Rows of an alignment between a unit axis ``a`` (Jacobian ``Ja``) and ``target``, the
+    tolerance less ``reserve`` (rad; at least a fifth of it is always left)."""
     if term.is_cost:
         w = np.sqrt(term.weight / 2)
         return as_rows("cost", w * (a - target), w * Ja, nq)
-    tol = np.radians(float(term.params["tolerance_deg"]))
+    full = np.radians(float(term.params["tolerance_deg"]))
+    tol = max(full - reserve, 0.2 * full)
     if tol >= np.pi / 2:
         return as_rows("ineq", np.cos(tol) - float(a @ target), -(target @ Ja), nq)
     U = across(target)  # 2 × 3
@@ -105,4 +109,8 @@ class KeypointAxisAlignment(TermType):
         length = float(np.linalg.norm(v))
         a = v / length
         Ja = (np.eye(3) - np.outer(a, a)) @ (J1 - J0) / length
-        return axis_rows(self, a, Ja, self.target, knot.nq)
+        # the keypoints' expected perception errors tilt the true axis by up to about
+        # atan((e_from + e_to) / length): kept in reserve so that it lands inside too
+        errors = getattr(knot, "keypoint_errors", {})
+        reserve = float(np.arctan2(errors.get(self.params["from"], 0.0) + errors.get(self.params["to"], 0.0), length))
+        return axis_rows(self, a, Ja, self.target, knot.nq, reserve)

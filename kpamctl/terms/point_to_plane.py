@@ -2,7 +2,8 @@
 
 d = n·(p − t). Constraint: ±d − tol ≤ 0; with ``side: above`` only −d − tol ≤ 0 (the keypoint on
 the normal's side of the plane, or at most ``tolerance`` behind it), with ``side: below`` only
-d − tol ≤ 0. Cost: w d² (residual √w d).
+d − tol ≤ 0. Cost: w d² (residual √w d). As a constraint tol is the tolerance less the keypoint's
+expected perception error (at least a fifth of it left).
 """
 
 from __future__ import annotations
@@ -37,7 +38,11 @@ class PointToPlane(TermType):
         if self.is_cost:
             w = np.sqrt(self.weight)
             return as_rows("cost", w * d, w * g, knot.nq)
-        tol = float(self.params["tolerance"])
+        # as point_to_point: the keypoint's expected perception error kept in reserve (at least a
+        # fifth of the tolerance left), so that the true keypoint lands inside the band too
+        full = float(self.params["tolerance"])
+        reserve = float(getattr(knot, "keypoint_errors", {}).get(self.params["keypoint"], 0.0))
+        tol = max(full - reserve, 0.2 * full)
         if self.side == "above":
             return as_rows("ineq", [-d - tol], -g, knot.nq)
         if self.side == "below":
