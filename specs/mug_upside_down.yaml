@@ -33,8 +33,9 @@ place:
     # released with the rim's centre 10-30 mm above the board (short mugs are held close to the rim,
     # so the fingers need the room), within 3 cm of its middle in its plane
     - {type: point_to_point, keypoint: top_center, target: board.top_center, offset: [0, 0, 0.02], tolerance: [0.03, 0.03, 0.01]}
-    # standing on the board: the lowest point of the mug (its rim) within 2 cm above it
-    - {type: support, plane: board.top_center, tolerance: 0.02}
+    # standing on the board: the lowest point of the mug (its rim) within 3 cm above it (the
+    # release band's top) and none of it below
+    - {type: support, plane: board.top_center, tolerance: 0.03}
 
 # while it is turned over, the mug stays well above the table: both ends of its axis 7-7.5 cm up
 # (a body up to 6.5 cm in radius then clears the table by the clearance)
