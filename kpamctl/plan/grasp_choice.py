@@ -6,6 +6,7 @@ the open hand's room (docs/grasping.md)."""
 from __future__ import annotations
 
 import dataclasses
+from typing import Callable
 
 import numpy as np
 
@@ -51,6 +52,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
     mass = CATEGORIES[obj.category].mass_kg if obj.category in CATEGORIES else None
     # the centre of mass of the completed shape's material (its walls, not the capped envelope)
     com = mass_properties(obj.occupancy, 1.0).com if obj.occupancy.occupancy.any() else None
+    avoid_direction = _avoid_direction(obj, category, com)
 
     def sample(hold_mass: float | None) -> list[GraspCandidate]:
         return antipodal_grasps(
@@ -59,7 +61,7 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
             scene=world.static if world is not None else (),
             clearance=(lambda body: planning_clearance(task, "robot/hand", f"{body.owner}/{body.name}", False)) if task is not None else 0.0,
             q_ref=np.asarray(task.start_q) if task is not None else None, sole_top_z=obj.sole_top_z, mass=hold_mass,
-            com=com)
+            com=com, avoid_direction=avoid_direction)
 
     held = sample(mass)
     if not held and mass is not None and sample(None):
@@ -73,6 +75,23 @@ def grasp_candidates(obj: ObjectModel, robot: RobotModel, task: TaskSpec | None 
             details={"mass_kg": mass, "grip_force_n": force,
                      "torque_capacity_nm": pad.torsion_capacity(force), "safety": GRIP_SAFETY})
     return held
+
+
+def _avoid_direction(obj: ObjectModel, category, com: np.ndarray | None) -> np.ndarray | None:
+    """The horizontal unit direction (world) from the object's axis (its ``rim_axis`` keypoint,
+    else ``com``) to the keypoint its body grasps keep off (``Category.body_grasp_avoid``), or None
+    when the category names none, the object lacks it, or it lies on the axis."""
+    name = category.body_grasp_avoid if category is not None else None
+    if name is None or name not in obj.keypoints:
+        return None
+    axis_point = obj.keypoints.get(category.rim_axis) if category.rim_axis else None
+    origin = axis_point if axis_point is not None else com
+    if origin is None:
+        return None
+    d = np.asarray(obj.keypoints[name], float) - np.asarray(origin, float)
+    d[2] = 0.0
+    n = float(np.linalg.norm(d))
+    return d / n if n > 1e-6 else None
 
 
 def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray | None) -> tuple[GraspCandidate, np.ndarray] | None:
@@ -98,26 +117,35 @@ def reachable_grasp(robot: RobotModel, cand: GraspCandidate, q_start: np.ndarray
 
 
 def rank_by_finger_room(grasps: list[GraspCandidate], robot: RobotModel, world: CollisionWorld, bodies,
-                        enough: int = 3, q_start: np.ndarray | None = None) -> list[tuple[GraspCandidate, float]]:
+                        enough: int = 3, q_start: np.ndarray | None = None,
+                        arm_clearance: Callable[[str, str], float] | None = None) -> list[tuple[GraspCandidate, float]]:
     """Candidates with the room (m) between the open hand and the object at the grasp pose, those
     with at least HAND_OBJECT_MIN first (in their own order), then the rest by room; unreachable
     grasps are dropped, and each is turned to its finger-swapped twin when that needs less joint
-    motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found."""
+    motion from ``q_start`` (:func:`reachable_grasp`). Stops once ``enough`` roomy ones are found.
+    ``arm_clearance`` (labels → m, e.g. ``TaskSpec.required_clearance`` near the place): grasps
+    whose IK solution brings an arm link (not the hand, which the sampler keeps clear) closer than
+    that to the scene come last, by room — a side grasp low on a short object puts the wrist into
+    the table; the trajectory optimisation may still move the elbow clear, so they are kept."""
     kin = robot.kinematics()
     obj = ObjectState(tuple(bodies))
     roomy: list[tuple[GraspCandidate, float]] = []
     tight: list[tuple[GraspCandidate, float]] = []
+    blocked: list[tuple[GraspCandidate, float]] = []
     for cand in grasps:
         found = reachable_grasp(robot, cand, q_start)
         if found is None:
             continue
         cand, q = found
-        if any(np.allclose(cand.T_world_ee, kept.T_world_ee, atol=1e-9) for kept, _ in (*roomy, *tight)):
+        if any(np.allclose(cand.T_world_ee, kept.T_world_ee, atol=1e-9) for kept, _ in (*roomy, *tight, *blocked)):
             continue  # both turns of one grasp were candidates: keep the one chosen once
         kin.update(q, cand.open_width)
-        rows = [r.distance for r in world.query(kin, obj, margin=0.05) if r.a in world.hand_labels and r.b.startswith("object/")]
-        room = min(rows, default=0.05)
-        (roomy if room >= HAND_OBJECT_MIN else tight).append((cand, room))
+        rows = world.query(kin, obj, margin=0.05)
+        room = min((r.distance for r in rows if r.a in world.hand_labels and r.b.startswith("object/")), default=0.05)
+        arm_hits = arm_clearance is not None and any(
+            r.distance < arm_clearance(r.a, r.b) for r in rows
+            if r.a not in world.hand_labels and not r.b.startswith(("object/", "robot/")))
+        (blocked if arm_hits else roomy if room >= HAND_OBJECT_MIN else tight).append((cand, room))
         if len(roomy) >= enough:
             break
-    return roomy + sorted(tight, key=lambda cr: -cr[1])
+    return roomy + sorted(tight, key=lambda cr: -cr[1]) + sorted(blocked, key=lambda cr: -cr[1])
