@@ -124,7 +124,7 @@ CASES = {
     "unknown solver profile": (
         mutate("profile: sqp_default", "profile: sqp_defualt"),
         ["24:34: error: $.trajectory.profile: unknown solver profile 'sqp_defualt'; bundled: sqp_default, sqp_fast, "
-         "sqp_robust; did you mean 'sqp_default'?"],
+         "sqp_reorient, sqp_robust; did you mean 'sqp_default'?"],
     ),
     "constraint-only term used as a cost": (
         mutate("    - {type: point_to_plane, keypoint: handle_center", "    - {type: containment, container: container}\n"
