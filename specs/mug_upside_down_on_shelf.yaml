@@ -17,8 +17,8 @@ scene:
   # robot, -x) and underneath, so that the level wrist behind a mug turned over on it passes in
   # front of the board's edge, below its top
   shelf:
-    shelf: {width: 0.36, depth: 0.24, boards: [0.10], board_thickness: 0.02, side_height: 0.22}
-    pose: {xyz: [0.64, 0.30, 0.0]}
+    shelf: {width: 0.44, depth: 0.24, boards: [0.10], board_thickness: 0.02, side_height: 0.22}
+    pose: {xyz: [0.64, 0.34, 0.0]}
 
 workspace: {min: [0.45, -0.30, 0.0], max: [0.70, 0.05, 0.20]}
 
