@@ -135,6 +135,28 @@ def test_point_jacobian_matches_finite_differences(robot: RobotModel, frame: str
         np.testing.assert_allclose(ws.point_jacobian_along(frame, p_world, n), n @ J, atol=1e-14)
 
 
+def test_batched_jacobian_rows_match_finite_differences(robot: RobotModel) -> None:
+    """jacobian_rows_along: many points on several frames at once, each row against central
+    differences of nᵀ·p(q) and against the one-point point_jacobian_along."""
+    rng = np.random.default_rng(6)
+    ws = robot.kinematics()
+    names = ["ee", "iiwa_link_2", "iiwa_link_4", "wsg_finger_left", "iiwa_link_4"]
+    for q in random_qs(robot, 3, seed=7):
+        opening = float(rng.uniform(0.0, 0.110))
+        frames = np.array([robot.frame_id(f) for f in names])
+        p_local = np.c_[rng.normal(scale=0.1, size=(len(names), 3)), np.ones(len(names))]
+        p_world = np.array([(robot.frame_pose(q, f, opening) @ p)[:3] for f, p in zip(names, p_local)])
+        n = rng.normal(size=(len(names), 3))
+        ws.update(q, opening)
+        rows = ws.jacobian_rows_along(frames, p_world, n)
+        assert rows.shape == (len(names), robot.nq)
+        for k, f in enumerate(names):
+            fd = n[k] @ _fd_point_jacobian(robot, q, f, p_local[k], opening)
+            np.testing.assert_allclose(rows[k], fd, atol=1e-7)
+            np.testing.assert_allclose(rows[k], ws.point_jacobian_along(f, p_world[k], n[k]), atol=1e-14)
+    assert ws.jacobian_rows_along(np.zeros(0, dtype=int), np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, robot.nq)
+
+
 @pytest.mark.parametrize("frame", ["ee", "iiwa_link_6"])
 def test_frame_jacobian_matches_finite_differences(robot: RobotModel, frame: str) -> None:
     h = 1e-6

@@ -146,6 +146,31 @@ class Kinematics:
         w[:] = (nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx)  # [n; r × n]
         return w @ J
 
+    def jacobian_rows_along(self, frames: np.ndarray, points_world: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Many ``point_jacobian_along`` rows at once: row ``i`` is ``directions[i]ᵀ ·
+        point_jacobian(frames[i], points_world[i])`` (m × nq, metres per radian per unit of
+        direction), for ``m`` points (m, rigidly attached to the frame indices ``frames``).
+        Each frame's Jacobian is fetched once; the rows come from one batched product
+        ``[n; r × n]ᵀ J``, ``r`` the point less the frame's origin."""
+        frames = np.asarray(frames, dtype=int)
+        m = len(frames)
+        if m == 0:
+            return np.zeros((0, self.robot.nq))
+        unique, inverse = np.unique(frames, return_inverse=True)
+        J = np.empty((len(unique), 6, self.robot.nq))
+        origin = np.empty((len(unique), 3))
+        for k, fid in enumerate(unique.tolist()):
+            J[k] = self.frame_jacobian(fid)
+            origin[k] = self._oMf[fid].translation
+        n = np.asarray(directions, dtype=float).reshape(m, 3)
+        r = np.asarray(points_world, dtype=float).reshape(m, 3) - origin[inverse]
+        w = np.empty((m, 6))
+        w[:, :3] = n
+        w[:, 3] = r[:, 1] * n[:, 2] - r[:, 2] * n[:, 1]
+        w[:, 4] = r[:, 2] * n[:, 0] - r[:, 0] * n[:, 2]
+        w[:, 5] = r[:, 0] * n[:, 1] - r[:, 1] * n[:, 0]
+        return np.einsum("mk,mkj->mj", w, J[inverse])
+
     def piece_poses(self) -> np.ndarray:
         """World poses (N×4×4, metres) of ``robot.collision_pieces``."""
         self._fid(0)
