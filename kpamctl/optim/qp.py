@@ -47,23 +47,38 @@ class QP:
 
 def build_qp(P: sp.csc_matrix, c: np.ndarray, x: np.ndarray, lin: Linearization, linear: LinearConstraints,
              mu: float, radius: float) -> QP:
-    """The convex subproblem at ``x`` with penalty ``mu`` and trust-region half-width ``radius``."""
+    """The convex subproblem at ``x`` with penalty ``mu`` and trust-region half-width ``radius``.
+
+    Every block is assembled as (row, column, value) triplets and each matrix converted once:
+    the same matrices as stacking the blocks with scipy's block functions, without their
+    per-block conversions."""
     n, mg, mh = len(x), len(lin.ineq), len(lin.eq)
     R = lin.residual_jac
     H = P + 2.0 * (R.T @ R)
     grad = P @ x + c + 2.0 * (R.T @ lin.residuals)
     m = n + mg + 2 * mh
-    P_full = sp.block_diag([H, sp.csc_matrix((m - n, m - n))], format="csc")
+    Hc = H.tocoo()
+    P_full = sp.csc_matrix((Hc.data, (Hc.row, Hc.col)), shape=(m, m))
     q = np.concatenate([grad, np.full(m - n, mu)])
-    G_rows = [sp.hstack([lin.ineq_jac, -sp.identity(mg), sp.csr_matrix((mg, 2 * mh))])] if mg else []
+    rows, cols, vals = [], [], []
+    if mg:  # g + GΔx − s_g ≤ 0
+        Gc = lin.ineq_jac.tocoo()
+        rows += [Gc.row, np.arange(mg)]
+        cols += [Gc.col, n + np.arange(mg)]
+        vals += [Gc.data, np.full(mg, -1.0)]
     h_rows = [-lin.ineq] if mg else []
     if linear.A is not None and linear.A.shape[0]:
-        G_rows.append(sp.hstack([linear.A, sp.csr_matrix((linear.A.shape[0], m - n))]))
+        Ac = linear.A.tocoo()
+        rows.append(Ac.row + mg)
+        cols.append(Ac.col)
+        vals.append(Ac.data)
         h_rows.append(linear.b - linear.A @ x)
-    G = sp.vstack(G_rows, format="csc") if G_rows else sp.csc_matrix((0, m))
     h = np.concatenate(h_rows) if h_rows else np.zeros(0)
-    if mh:
-        A = sp.hstack([lin.eq_jac, sp.csr_matrix((mh, mg)), -sp.identity(mh), sp.identity(mh)], format="csc")
+    G = _csc(rows, cols, vals, (len(h), m))
+    if mh:  # h + EΔx − s⁺ + s⁻ = 0
+        Ec = lin.eq_jac.tocoo()
+        eye = np.arange(mh)
+        A = _csc([Ec.row, eye, eye], [Ec.col, n + mg + eye, n + mg + mh + eye], [Ec.data, np.full(mh, -1.0), np.full(mh, 1.0)], (mh, m))
         b = -lin.eq
     else:
         A, b = sp.csc_matrix((0, m)), np.zeros(0)
@@ -72,17 +87,57 @@ def build_qp(P: sp.csc_matrix, c: np.ndarray, x: np.ndarray, lin: Linearization,
     return QP(P_full, q, G, h, A, b, lb, ub, n)
 
 
+def _csc(rows: list, cols: list, vals: list, shape: tuple[int, int]) -> sp.csc_matrix:
+    """A CSC matrix from lists of triplet arrays (duplicates summed)."""
+    if not rows:
+        return sp.csc_matrix(shape)
+    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape)
+
+
 def solve_qp(qp: QP, solver: str = "clarabel", options: dict | None = None) -> np.ndarray | None:
-    """Solve through qpsolvers; the full solution z, or None if the backend failed."""
+    """Solve the QP; the full solution z, or None if the backend failed. Clarabel is called
+    directly, with the problem qpsolvers would give it (:func:`_solve_clarabel`); any other
+    backend through qpsolvers."""
     kwargs = dict(options or {})
     try:
         with warnings.catch_warnings():  # an infeasible QP is answered below (None: shrink the trust region)
             warnings.simplefilter("ignore", UserWarning)
-            z = qpsolvers.solve_qp(
-                qp.P, qp.q, G=qp.G if qp.G.shape[0] else None, h=qp.h if qp.G.shape[0] else None,
-                A=qp.A if qp.A.shape[0] else None, b=qp.b if qp.A.shape[0] else None,
-                lb=qp.lb, ub=qp.ub, solver=solver, **kwargs,
-            )
+            if solver == "clarabel":
+                z = _solve_clarabel(qp, kwargs)
+            else:
+                z = qpsolvers.solve_qp(
+                    qp.P, qp.q, G=qp.G if qp.G.shape[0] else None, h=qp.h if qp.G.shape[0] else None,
+                    A=qp.A if qp.A.shape[0] else None, b=qp.b if qp.A.shape[0] else None,
+                    lb=qp.lb, ub=qp.ub, solver=solver, **kwargs,
+                )
     except Exception:  # noqa: BLE001 - a backend failure is reported as "no step"
         return None
     return None if z is None or not np.isfinite(z).all() else z
+
+
+def _solve_clarabel(qp: QP, options: dict) -> np.ndarray | None:
+    """Clarabel on the QP in its conic form, as qpsolvers' Clarabel backend states it: the
+    equalities in a zero cone, then the inequalities, −z ≤ −lb and z ≤ ub in a nonnegative cone
+    (Clarabel's presolve drops the rows with an infinite bound). The solution, or None unless
+    Clarabel reports it solved."""
+    import clarabel
+
+    m = qp.P.shape[0]
+    eye = sp.identity(m, format="csc")
+    blocks, rhs, cones = [], [], []
+    if qp.A.shape[0]:
+        blocks.append(qp.A)
+        rhs.append(qp.b)
+        cones.append(clarabel.ZeroConeT(qp.A.shape[0]))
+    blocks += [qp.G, -eye, eye] if qp.G.shape[0] else [-eye, eye]
+    rhs += [qp.h, -qp.lb, qp.ub] if qp.G.shape[0] else [-qp.lb, qp.ub]
+    cones.append(clarabel.NonnegativeConeT(sum(len(r) for r in rhs) - (qp.A.shape[0] if qp.A.shape[0] else 0)))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, value in options.items():
+        setattr(settings, key, value)
+    solver = clarabel.DefaultSolver(qp.P, qp.q, sp.vstack(blocks, format="csc"), np.concatenate(rhs), cones, settings)
+    result = solver.solve()
+    if result.status != clarabel.SolverStatus.Solved:
+        return None
+    return np.array(result.x)

@@ -168,6 +168,7 @@ class TrajectoryProblem:
         self.path_terms: list[TermType] = [TERM_TYPES[t.type](t, task) for t in task.transfer]
         """Path constraints, rows at every knot of the carry (``Layout.transfer_knots``)."""
         self.openings = self._openings()
+        self._clearances: dict[tuple[str, str, bool], float] = {}
         self._kins = {k: robot.kinematics() for k in range(layout.n_knots)}
         self._kins[0].update(self.q_start, self.openings[0])
         self._build_quadratic()
@@ -271,6 +272,15 @@ class TrajectoryProblem:
         L = self.layout
         return L.pregrasp < k < L.grasp or L.release < k < L.retreat
 
+    def _clearance(self, a: str, b: str, near_place: bool) -> float:
+        """:func:`planning_clearance` of the pair of body labels ``a``, ``b`` (m), kept per pair of
+        owners: it depends on nothing else, and a linearisation asks it for hundreds of rows."""
+        key = (a.split("/", 1)[0], b.split("/", 1)[0], near_place)
+        need = self._clearances.get(key)
+        if need is None:
+            need = self._clearances[key] = planning_clearance(self.task, a, b, near_place)
+        return need
+
     def _update(self, x: np.ndarray) -> None:
         for k in range(1, self.layout.n_knots):
             self._kins[k].update(self.q_of(x, k), self.openings[k])
@@ -343,7 +353,7 @@ class TrajectoryProblem:
             if rows:
                 near_place = k >= L.preplace
                 need = np.array([self.hand_object_min if relaxed and r.a in hand and r.b.startswith("object/")
-                                 else planning_clearance(self.task, r.a, r.b, near_place) for r in rows])
+                                 else self._clearance(r.a, r.b, near_place) for r in rows])
                 ineq.add(need - np.array([r.distance for r in rows]), [(self.block[k], -np.array([r.jac for r in rows]))],
                          [f"clearance|knot {k}: {r.a} vs {r.b}" for r in rows])
         # swept clearance between knots
@@ -364,7 +374,7 @@ class TrajectoryProblem:
                 need = np.array([
                     LEAVING_SUPPORT_MIN if leaving_support and r.a.startswith("object/")
                     else self.hand_object_min if relaxed and r.a in hand and r.b.startswith("object/")
-                    else planning_clearance(self.task, r.a, r.b, near_place)
+                    else self._clearance(r.a, r.b, near_place)
                     for r in swept_rows
                 ])
                 blocks = [(self.block.get(a) if a != 0 else None, -np.array([r.jac0 for r in swept_rows])),
