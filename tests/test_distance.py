@@ -173,3 +173,36 @@ def test_nan_inputs_are_errors_not_crashes(robot):
     kin = robot.kinematics()
     with pytest.raises(InputError, match="NaN"):
         kin.update(np.full(robot.nq, np.nan))
+
+
+def test_faceless_point_shape_measures_as_the_qhull_hull():
+    """Swept hulls of up to SCANNED_POINTS points are Coal convexes without faces (support by
+    scanning the points): distances and witnesses equal those of qhull's hull, touching and
+    penetrating included, so a Coal that changed its scan threshold fails here."""
+    from kpamctl.geometry.swept import SCANNED_POINTS, point_cloud
+
+    request = coal.DistanceRequest()
+    request.gjk_tolerance = request.epa_tolerance = 1e-9
+    rng = np.random.default_rng(6)
+    for k in (4, 16, SCANNED_POINTS):
+        for _ in range(60):
+            pts = rng.normal(size=(k, 3)) * rng.uniform(0.02, 0.2) + rng.normal(size=3) * 0.1
+            radius = float(rng.choice([0.0, 0.03]))
+            v = coal.StdVec_Vec3s()
+            v.extend(list(pts))
+            ref = coal.Convex.convexHull(v, False, None)
+            if radius > 0:
+                ref.setSweptSphereRadius(radius)
+            box = coal.Box(*rng.uniform(0.02, 0.3, 3))
+            tf = coal.Transform3s()
+            tf.setTranslation(rng.normal(size=3) * 0.2)
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            tf.setRotation(R * np.sign(np.linalg.det(R)))
+            a, b = coal.DistanceResult(), coal.DistanceResult()
+            d_ref = coal.distance(ref, coal.Transform3s(), box, tf, request, a)
+            d = coal.distance(point_cloud(pts, radius), coal.Transform3s(), box, tf, request, b)
+            assert d == pytest.approx(d_ref, abs=1e-9)
+            if d_ref > 1e-6:
+                np.testing.assert_allclose(b.getNearestPoint1(), a.getNearestPoint1(), atol=1e-7)
+    with pytest.raises(ValueError, match="at most"):
+        point_cloud(np.zeros((SCANNED_POINTS + 1, 3)), 0.0)

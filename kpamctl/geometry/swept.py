@@ -38,12 +38,24 @@ def needs_sweep(M0: Placed, M1: Placed, S: Placed, pairs: np.ndarray, margin: fl
     return pairs[gap - moved[ia] / 2 < margin]
 
 
+SCANNED_POINTS = 32
+"""Coal finds the support point of a convex shape of up to this many vertices by scanning them all
+(``ConvexBase::num_vertices_large_convex_threshold``); above, it climbs the hull's vertex graph,
+which needs the hull's faces. tests/test_distance.py checks both ways agree up to this size."""
+
+
 def hull(points: np.ndarray, radius: float) -> tuple[coal.ShapeBase, coal.Transform3s]:
     """Convex hull of ``points`` (world) inflated by ``radius``, as a Coal shape and its placement.
 
-    Coal's qhull call crashes the process on (near-)flat point sets, so the rank is checked here
-    first: a point becomes a sphere, a segment a capsule, and a flat set is thickened by 2 µm
-    (conservative: the hull only grows)."""
+    Up to SCANNED_POINTS points (a box's sweep: 16, a capsule's: 4) the points themselves are the
+    shape: GJK and EPA see a convex shape only through its support function, and the support of
+    the points, scanned, is the support of their hull — no faces needed, no qhull call.
+
+    Above that, the hull comes from qhull, which crashes the process on (near-)flat point sets,
+    so the rank is checked first: a point becomes a sphere, a segment a capsule, and a flat set
+    is thickened by 2 µm (conservative: the hull only grows)."""
+    if len(points) <= SCANNED_POINTS:
+        return point_cloud(points, radius), coal.Transform3s()
     centre = points.mean(axis=0)
     _, s, vt = np.linalg.svd(points - centre, full_matrices=False)
     scale = max(float(s[0]), 1.0)
@@ -65,6 +77,19 @@ def hull(points: np.ndarray, radius: float) -> tuple[coal.ShapeBase, coal.Transf
     if radius > 0:
         shape.setSweptSphereRadius(radius)
     return shape, coal.Transform3s()
+
+
+def point_cloud(points: np.ndarray, radius: float) -> coal.Convex:
+    """The convex shape of at most SCANNED_POINTS ``points`` (m) inflated by ``radius`` (m), as a
+    Coal convex without faces (its support function scans the points)."""
+    if len(points) > SCANNED_POINTS:
+        raise ValueError(f"a faceless convex shape has at most {SCANNED_POINTS} points, not {len(points)}")
+    v = coal.StdVec_Vec3s()
+    v.extend(list(np.asarray(points, dtype=float)))
+    shape = coal.Convex(v, coal.StdVec_Triangle())
+    if radius > 0:
+        shape.setSweptSphereRadius(radius)
+    return shape
 
 
 def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
