@@ -30,7 +30,7 @@ import numpy as np
 
 from kpamctl.geometry.bodies import Body, make_body
 from kpamctl.geometry.placed import HELD, ROBOT, STATIC, LocalBoxes, Placed, near_listed, near_pairs, transform
-from kpamctl.geometry.swept import hull, needs_sweep, split_witness
+from kpamctl.geometry.swept import hull, needs_sweep, padded, split_witness, support_tolerance
 from kpamctl.robot.model import Kinematics, RobotModel
 
 _REQUEST = coal.DistanceRequest()
@@ -183,12 +183,12 @@ class CollisionWorld:
         robot = self._robot(kin)
         placed_obj = self._object(kin, obj)
         static = self._static
-        groups = [(robot, static, near_pairs(robot.lo, robot.hi, static.lo, static.hi, margin))]
+        groups = [(robot, static, near_pairs(robot.lo, robot.hi, static, margin))]
         if obj is not None and placed_obj is not None:
-            groups.append((robot, placed_obj, near_pairs(robot.lo, robot.hi, placed_obj.lo, placed_obj.hi, margin, self._robot_vs_object(obj))))
+            groups.append((robot, placed_obj, near_pairs(robot.lo, robot.hi, placed_obj, margin, self._robot_vs_object(obj))))
             if placed_obj.kind == HELD:
                 env = placed_obj if obj.envelope is None else self._object_placed(kin, obj.against_scene)
-                groups.append((env, static, near_pairs(env.lo, env.hi, static.lo, static.hi, margin)))
+                groups.append((env, static, near_pairs(env.lo, env.hi, static, margin)))
         if self_collision and len(self._self_pairs):
             groups.append((robot, robot, near_listed(robot.lo, robot.hi, robot.lo, robot.hi, self._self_pairs, margin)))
         hits: list[tuple[Placed, int, Placed, int, float, coal.DistanceResult]] = []
@@ -238,7 +238,7 @@ class CollisionWorld:
         found: list[tuple[Placed, int, Placed, int, float, coal.DistanceResult]] = []
         for M0, M1, S, rows in groups:
             lo, hi = np.minimum(M0.lo, M1.lo), np.maximum(M0.hi, M1.hi)  # box around both poses
-            near = needs_sweep(M0, M1, S, near_pairs(lo, hi, S.lo, S.hi, margin, rows), margin)
+            near = needs_sweep(M0, M1, S, near_pairs(lo, hi, S, margin, rows), margin)
             for i, j in near.tolist():
                 key = (id(M0), i)
                 if key not in hulls:
@@ -259,17 +259,22 @@ class CollisionWorld:
         pa = np.array([h[5].getNearestPoint1() for h in found])
         pb = np.array([h[5].getNearestPoint2() for h in found])
         n = np.array([h[5].normal for h in found])
-        alpha, x0, x1 = np.empty(m), np.empty((m, 3)), np.empty((m, 3))
+        runs: list[tuple[int, int, np.ndarray, np.ndarray]] = []  # the pairs of one moving body are consecutive
         start = 0
-        while start < m:  # the pairs of one moving body are consecutive
+        while start < m:
             M0, i = found[start][0], found[start][1]
             stop = start + 1
             while stop < m and found[stop][0] is M0 and found[stop][1] == i:
                 stop += 1
-            s = slice(start, stop)
-            p = pa[s] - M0.bodies[i].radius * n[s]
-            alpha[s], x0[s], x1[s] = split_witness(p, n[s], M0.support(i), second[id(M0)].support(i))
+            runs.append((start, stop, M0.support(i), second[id(M0)].support(i)))
             start = stop
+        s = max(len(w0) for _, _, w0, _ in runs)
+        W0, W1, tol, radius = np.empty((m, s, 3)), np.empty((m, s, 3)), np.empty(m), np.empty(m)
+        for start, stop, w0, w1 in runs:
+            W0[start:stop], W1[start:stop] = padded(w0, s), padded(w1, s)
+            tol[start:stop] = support_tolerance(w0)
+            radius[start:stop] = found[start][0].bodies[found[start][1]].radius
+        alpha, x0, x1 = split_witness(pa - radius[:, None] * n, n, W0, W1, tol)
         frames = np.array([h[0].frames[h[1]] for h in found], dtype=int)
         jac0, jac1 = np.zeros((m, self.robot.nq)), np.zeros((m, self.robot.nq))
         at0, at1 = alpha > 0, alpha < 1

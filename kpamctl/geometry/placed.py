@@ -91,24 +91,34 @@ def _close(sep: np.ndarray, margin: float) -> np.ndarray:
     return np.asarray(~sep.any(axis=-1))
 
 
-def near_pairs(lo_a: np.ndarray, hi_a: np.ndarray, lo_b: np.ndarray, hi_b: np.ndarray, margin: float,
-               rows: np.ndarray | None = None) -> np.ndarray:
-    """Index pairs (i, j) (k×2, in row-major order: by i, then j) of boxes A_i and B_j closer than
-    ``margin`` (m; the box gap is a lower bound on the bodies' distance). ``rows``: the A indices
-    that count (ascending; default all). Every pair that passes is also within the margin of the
-    other set's union box, so that test runs first on each side and prunes most of the matrix."""
+SMALL_SET = 16
+"""Bodies: a set this small is paired against the other side's survivors in full, without the
+second union-box pass."""
+
+
+def near_pairs(lo_a: np.ndarray, hi_a: np.ndarray, B: Placed, margin: float, rows: np.ndarray | None = None) -> np.ndarray:
+    """Index pairs (i, j) (k×2, in row-major order: by i, then j) of boxes A_i (``lo_a``, ``hi_a``:
+    n×3) and B's boxes closer than ``margin`` (m; the box gap is a lower bound on the bodies'
+    distance). ``rows``: the A indices that count (ascending; default all). Every pair that passes
+    is also within the margin of the other set's union box, so that test runs first on each side
+    (the second only for a large B) and prunes most of the matrix."""
+    lo_b, hi_b = B.lo, B.hi
     ia = np.arange(len(lo_a)) if rows is None else np.asarray(rows, dtype=int)
     if not len(ia) or not len(lo_b):
         return np.zeros((0, 2), dtype=int)
-    ulo_b, uhi_b = lo_b.min(axis=0), hi_b.max(axis=0)
+    ulo_b, uhi_b = B.union()
     ia = ia[_close(np.maximum(np.maximum(ulo_b - hi_a[ia], lo_a[ia] - uhi_b), 0.0), margin)]
     if not len(ia):
         return np.zeros((0, 2), dtype=int)
-    ulo_a, uhi_a = lo_a[ia].min(axis=0), hi_a[ia].max(axis=0)
-    jb = np.flatnonzero(_close(np.maximum(np.maximum(lo_b - uhi_a, ulo_a - hi_b), 0.0), margin))
-    if not len(jb):
-        return np.zeros((0, 2), dtype=int)
-    sep = np.maximum(np.maximum(lo_b[jb][None, :, :] - hi_a[ia][:, None, :], lo_a[ia][:, None, :] - hi_b[jb][None, :, :]), 0.0)
+    la, ha = lo_a[ia], hi_a[ia]
+    if len(lo_b) > SMALL_SET:
+        jb = np.flatnonzero(_close(np.maximum(np.maximum(lo_b - ha.max(axis=0), la.min(axis=0) - hi_b), 0.0), margin))
+        if not len(jb):
+            return np.zeros((0, 2), dtype=int)
+        lb, hb = lo_b[jb], hi_b[jb]
+    else:
+        jb, lb, hb = np.arange(len(lo_b)), lo_b, hi_b
+    sep = np.maximum(np.maximum(lb[None, :, :] - ha[:, None, :], la[:, None, :] - hb[None, :, :]), 0.0)
     r, c = np.nonzero(_close(sep, margin))
     return np.stack([ia[r], jb[c]], axis=1)
 

@@ -106,34 +106,48 @@ def _frame_with_z(z: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def split_witness(p: np.ndarray, n: np.ndarray, w0: np.ndarray, w1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Write each of k witness points ``p`` (k×3) on one body's hull, normals ``n`` (k×3), as
+def split_witness(p: np.ndarray, n: np.ndarray, w0: np.ndarray, w1: np.ndarray, tol: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Write each of k witness points ``p`` (k×3) on a swept hull, normals ``n`` (k×3), as
     ``α·x0 + (1−α)·x1``: x0 a point of the body at knot t and x1 the same material point at knot
-    t+1 (TrajOpt's split), the body's support points being ``w0`` at t and ``w1`` at t+1 (s×3,
-    the same points). Returns α (k), x0 and x1 (k×3).
+    t+1 (TrajOpt's split), the body's support points being ``w0[r]`` at t and ``w1[r]`` at t+1
+    (k×s×3, the same points; a body with fewer than s repeats its first point, which never changes
+    the first maximum below). ``tol`` (k, m): the margin by which one pose must out-support the
+    other (:func:`support_tolerance`). Returns α (k), x0 and x1 (k×3).
 
     The supporting values s0, s1 of the two poses along ``n`` say which pose carries the witness:
     only one (α = 1 or 0, and the witness itself is the material point), or both (the witness lies
     on the hull's side between the two support points; α by projection onto that segment)."""
-    s0, s1 = n @ w0.T, n @ w1.T
+    s0 = np.matmul(w0, n[:, :, None])[:, :, 0]
+    s1 = np.matmul(w1, n[:, :, None])[:, :, 0]
     rows = np.arange(len(p))
     i0, i1 = np.argmax(s0, axis=1), np.argmax(s1, axis=1)
     gap = s0[rows, i0] - s1[rows, i1]
-    tol = 1e-7 + 1e-6 * float(np.abs(w0 - w0.mean(axis=0)).max())
-    shift0 = w1[i0] - w0[i0]  # motion of the pose-0 support point between the knots
-    a, b = w0[i0], w1[i1]
+    a, b = w0[rows, i0], w1[rows, i1]
+    shift0 = w1[rows, i0] - a  # motion of the pose-0 support point between the knots
     ab = b - a
     denom = np.einsum("ij,ij->i", ab, ab)
     t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(denom > 1e-18, denom, 1.0), 0.0, 1.0)
     alpha = np.where(denom > 1e-18, 1.0 - t, 0.5)
-    alpha[gap > tol] = 1.0
-    alpha[gap < -tol] = 0.0
+    only0, only1 = gap > tol, gap < -tol  # all on pose 0 / all on pose 1
+    alpha[only0] = 1.0
+    alpha[only1] = 0.0
     x0 = p - (1.0 - alpha)[:, None] * shift0
     x1 = x0 + shift0
-    only1 = gap < -tol  # all on pose 1: the witness is the material point there
-    x1[only1] = p[only1]
-    x0[only1] = p[only1] - (w1[i1[only1]] - w0[i1[only1]])
-    only0 = gap > tol  # all on pose 0
+    x1[only1] = p[only1]  # the witness is the material point at t+1
+    x0[only1] = p[only1] - (w1[rows[only1], i1[only1]] - w0[rows[only1], i1[only1]])
     x0[only0] = p[only0]
     x1[only0] = p[only0] + shift0[only0]
     return alpha, x0, x1
+
+
+def support_tolerance(w0: np.ndarray) -> float:
+    """How much more one pose must support a direction than the other to carry the witness alone
+    (m): 0.1 µm plus a millionth of the body's extent from its support points' mean (s×3)."""
+    return 1e-7 + 1e-6 * float(np.abs(w0 - w0.mean(axis=0)).max())
+
+
+def padded(points: np.ndarray, s: int) -> np.ndarray:
+    """``points`` (k×3) followed by copies of its first point up to ``s`` rows."""
+    if len(points) == s:
+        return points
+    return np.concatenate([points, np.repeat(points[:1], s - len(points), axis=0)])

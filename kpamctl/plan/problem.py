@@ -15,6 +15,7 @@ shared per-knot kinematics; the place problem and the held-object knot are their
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -80,8 +81,9 @@ class Grasp:
     open_width: float
     """Opening on the way in and after release."""
 
-    @property
+    @cached_property
     def T_ee_object(self) -> np.ndarray:
+        """The object's pose in the tool frame (4×4, m): the inverse of the grasp pose, made once."""
         return np.linalg.inv(self.T_world_ee)
 
 

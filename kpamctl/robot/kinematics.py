@@ -45,6 +45,10 @@ class Kinematics:
         self._S[:, :3] = np.eye(3)
         self._w6 = np.zeros(6)
         self._tfs = [coal.Transform3s() for _ in robot.collision_pieces]
+        frames = sorted({int(f) for f in robot._piece_frames})
+        self._pieces = (frames, np.array([frames.index(int(f)) for f in robot._piece_frames], dtype=int),
+                        np.array([p.T_frame_piece for p in robot.collision_pieces], dtype=float).reshape(-1, 4, 4))
+        """Collision pieces: the frames they hang on, each piece's frame among them, their poses in it."""
         self._has_jac = False
         self._updated = False
         self.stamp = 0
@@ -175,11 +179,8 @@ class Kinematics:
         """World poses (N×4×4, metres) of ``robot.collision_pieces``."""
         self._fid(0)
         oMf = self._oMf
-        r = self.robot
-        out = np.empty((len(r._piece_se3), 4, 4))
-        for k, (fid, M) in enumerate(zip(r._piece_frames, r._piece_se3)):
-            out[k] = (oMf[int(fid)] * M).homogeneous
-        return out
+        frames, index, local = self._pieces
+        return np.array([oMf[f].homogeneous for f in frames]).reshape(-1, 4, 4)[index] @ local
 
     def piece_transforms(self) -> list[coal.Transform3s]:
         """World poses of ``robot.collision_pieces`` as ``coal.Transform3s``, aligned with the pieces.
