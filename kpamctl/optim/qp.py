@@ -117,21 +117,25 @@ def solve_qp(qp: QP, solver: str = "clarabel", options: dict | None = None) -> n
 
 def _solve_clarabel(qp: QP, options: dict) -> np.ndarray | None:
     """Clarabel on the QP in its conic form, as qpsolvers' Clarabel backend states it: the
-    equalities in a zero cone, then the inequalities, −z ≤ −lb and z ≤ ub in a nonnegative cone
-    (Clarabel's presolve drops the rows with an infinite bound). The solution, or None unless
-    Clarabel reports it solved."""
+    equalities in a zero cone, then the inequalities, −z ≤ −lb and z ≤ ub in a nonnegative cone,
+    less the rows whose bound is infinite, which Clarabel's presolve would drop (the slacks' upper
+    bounds: about a third of the rows). The solution, or None unless Clarabel reports it solved."""
     import clarabel
 
     m = qp.P.shape[0]
-    eye = sp.identity(m, format="csc")
-    blocks, rhs, cones = [], [], []
+    blocks, rhs = [], []
     if qp.A.shape[0]:
         blocks.append(qp.A)
         rhs.append(qp.b)
-        cones.append(clarabel.ZeroConeT(qp.A.shape[0]))
-    blocks += [qp.G, -eye, eye] if qp.G.shape[0] else [-eye, eye]
-    rhs += [qp.h, -qp.lb, qp.ub] if qp.G.shape[0] else [-qp.lb, qp.ub]
-    cones.append(clarabel.NonnegativeConeT(sum(len(r) for r in rhs) - (qp.A.shape[0] if qp.A.shape[0] else 0)))
+    n_eq = qp.A.shape[0]
+    for M, bound in ((qp.G, qp.h), (-sp.identity(m, format="csr"), -qp.lb), (sp.identity(m, format="csr"), qp.ub)):
+        keep = np.flatnonzero(bound < np.inf)
+        if len(keep) < len(bound):
+            M, bound = M.tocsr()[keep], bound[keep]
+        if len(bound):
+            blocks.append(M)
+            rhs.append(bound)
+    cones = ([clarabel.ZeroConeT(n_eq)] if n_eq else []) + [clarabel.NonnegativeConeT(sum(len(r) for r in rhs) - n_eq)]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     for key, value in options.items():
