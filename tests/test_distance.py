@@ -206,3 +206,22 @@ def test_faceless_point_shape_measures_as_the_qhull_hull():
                 np.testing.assert_allclose(b.getNearestPoint1(), a.getNearestPoint1(), atol=1e-7)
     with pytest.raises(ValueError, match="at most"):
         point_cloud(np.zeros((SCANNED_POINTS + 1, 3)), 0.0)
+
+
+def test_a_query_is_answered_again_only_while_the_workspace_is_unmoved(world, robot):
+    rng = np.random.default_rng(7)
+    kin = robot.kinematics()
+    q = _random_q(robot, rng)
+    kin.update(q)
+    obj = ObjectState(_object_bodies(rng), T_ee_object=make_transform(translation=[0.0, 0.0, 0.08]), hand_contact=True)
+    first = world.query(kin, obj, margin=0.4)
+    again = world.query(kin, ObjectState(obj.bodies, T_ee_object=obj.T_ee_object.copy(), hand_contact=True), margin=0.4)
+    assert [(r.a, r.b, r.distance) for r in again] == [(r.a, r.b, r.distance) for r in first]
+    other = ObjectState(_object_bodies(rng), T_ee_object=obj.T_ee_object, hand_contact=True)  # another body set
+    fresh = robot.kinematics()
+    fresh.update(q)
+    assert [r.distance for r in world.query(kin, other, margin=0.4)] == [r.distance for r in world.query(fresh, other, margin=0.4)]
+    kin.update(q + 0.05)
+    moved = robot.kinematics()
+    moved.update(q + 0.05)
+    assert [r.distance for r in world.query(kin, obj, margin=0.4)] == [r.distance for r in world.query(moved, obj, margin=0.4)]

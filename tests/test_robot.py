@@ -348,3 +348,28 @@ def test_flat_mesh_is_rejected_not_segfaulting(tmp_path: Path) -> None:
         RobotModel.from_urdf(urdf, ee_frame="tool")
     with pytest.raises(GeometryError, match="at least 4"):
         convex_hull(np.zeros((3, 3)), "test")
+
+
+def test_update_to_the_same_configuration_keeps_the_stamp(robot: RobotModel) -> None:
+    """Results derived from a workspace are cached by its stamp: an update to the configuration,
+    opening and Jacobian state it already has keeps it; any change gives a new one."""
+    ws = robot.kinematics()
+    q = random_qs(robot, 1, seed=8)[0]
+    ws.update(q, 0.05, jacobians=False)
+    first = ws.stamp
+    ws.update(q.copy(), 0.05, jacobians=False)
+    assert ws.stamp == first
+    ws.update(q, 0.05)  # Jacobians now asked for: recomputed
+    with_jac = ws.stamp
+    assert with_jac != first
+    ws.update(q, 0.05, jacobians=False)  # Jacobians still there
+    assert ws.stamp == with_jac
+    J = ws.frame_jacobian("ee")
+    ws.update(q, 0.06)
+    assert ws.stamp != with_jac
+    q2 = q.copy()
+    q2[3] += 1e-9
+    stamp = ws.stamp
+    ws.update(q2, 0.06)
+    assert ws.stamp != stamp
+    np.testing.assert_allclose(ws.frame_jacobian("ee"), J, atol=1e-6)

@@ -96,6 +96,13 @@ def _labels(bodies: Sequence[Body]) -> list[str]:
     return [f"{b.owner}/{b.name}" for b in bodies]
 
 
+def _state_key(obj: ObjectState) -> tuple:
+    """What a query's answer depends on in an object state (the body sets by identity)."""
+    return (id(obj.bodies), id(obj.envelope), obj.hand_contact,
+            None if obj.T_ee_object is None else obj.T_ee_object.tobytes(),
+            None if obj.T_world_object is None else obj.T_world_object.tobytes())
+
+
 class CollisionWorld:
     """The robot, the static scene bodies (world frame) and the rules for which pairs count."""
 
@@ -116,6 +123,7 @@ class CollisionWorld:
                               [transform(T) for T in poses])
         self._placements: dict[tuple, Placed] = {}
         self._boxes: dict[int, tuple[Sequence[Body], LocalBoxes, list[str]]] = {}
+        self._answers: dict[tuple, tuple] = {}
 
     # ------------------------------------------------------------------ placement
 
@@ -179,7 +187,20 @@ class CollisionWorld:
 
         The broad phase picks the pairs whose boxes are within the margin; Coal measures each of
         them; the Jacobian rows of all the pairs closer than the margin come from one batched
-        product over the frames involved (:meth:`Kinematics.jacobian_rows_along`)."""
+        product over the frames involved (:meth:`Kinematics.jacobian_rows_along`). The answer is
+        kept while ``kin`` is not moved (its ``stamp``): the same question again — the place
+        knot's terms, the planner's report at the final iterate — is answered from it."""
+        key = (id(kin), kin.stamp, margin, self_collision) + (() if obj is None else _state_key(obj))
+        kept = self._answers.get(key)
+        if kept is not None and kept[0] is (None if obj is None else obj.bodies) and kept[1] is (None if obj is None else obj.envelope):
+            return list(kept[2])
+        rows = self._query(kin, obj, margin, self_collision)
+        if len(self._answers) > 256:
+            self._answers.clear()
+        self._answers[key] = (None if obj is None else obj.bodies, None if obj is None else obj.envelope, rows)
+        return list(rows)
+
+    def _query(self, kin: Kinematics, obj: ObjectState | None, margin: float, self_collision: bool) -> list[DistanceRow]:
         robot = self._robot(kin)
         placed_obj = self._object(kin, obj)
         static = self._static

@@ -63,20 +63,25 @@ class Kinematics:
     def update(self, q: np.ndarray, opening: float | None = None, *, jacobians: bool = True) -> None:
         """Compute forward kinematics and every frame placement at ``q`` (rad, shape ``(nq,)``) and
         gripper ``opening`` (m, ``None`` = the robot's default); with ``jacobians`` also the joint
-        Jacobians needed by ``frame_jacobian`` / ``point_jacobian``."""
+        Jacobians needed by ``frame_jacobian`` / ``point_jacobian``.
+
+        An update to the configuration and opening of the last one (Jacobians included if asked)
+        changes nothing, not even ``stamp``: what was derived from the workspace stays valid."""
         r = self.robot
         q = np.asarray(q, dtype=float)
         if q.shape != (r.nq,):
             raise InputError(f"{r.name}: q must have shape ({r.nq},), got {q.shape}")
         if not np.isfinite(q).all():
             raise InputError(f"{r.name}: q contains NaN or infinity: {q.tolist()}")
+        o = r._opening(opening) if r._gripper is not None else self.opening
+        if self._updated and (self._has_jac or not jacobians) and o == self.opening and np.array_equal(q, self.q):
+            return
         qf = self._q_full
         if r._arm_prefix:
             qf[: r.nq] = q
         else:
             qf[r._arm_idx] = q
         if r._gripper is not None:
-            o = r._opening(opening)
             if o != self.opening:
                 qf[r._grip_idx] = r._grip_offset + r._grip_ratio * o
                 self.opening = o
