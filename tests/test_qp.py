@@ -66,3 +66,45 @@ def test_an_infeasible_subproblem_gives_no_step() -> None:
     qp = build_qp(P, c, x, lin, linear, mu=1.0, radius=0.2)
     qp.lb[0], qp.ub[0] = 1.0, -1.0  # an empty box
     assert solve_qp(qp, "clarabel") is None
+
+
+class _StepProblem:
+    """Two-knot toy SQP problem: min ‖x − target‖² with |x₁ − x₀| ≤ 0.1 (linear, as the planner's
+    joint-step limit) and the nonlinear row x₀² + x₁² ≥ 0.25 (g = 0.25 − ‖x‖² ≤ 0)."""
+
+    n = 2
+
+    def __init__(self) -> None:
+        self.target = np.array([1.0, 1.0])
+        self.P = sp.csc_matrix(2.0 * np.eye(2))
+        self.c = -2.0 * self.target
+        D = sp.csr_matrix(np.array([[-1.0, 1.0], [1.0, -1.0]]))
+        self.linear = LinearConstraints(np.full(2, -3.0), np.full(2, 3.0), D, np.full(2, 0.1))
+
+    def linearize(self, x: np.ndarray) -> Linearization:
+        return Linearization(np.zeros(0), sp.csr_matrix((0, 2)), np.array([0.25 - x @ x]), sp.csr_matrix(-2.0 * x[None, :]),
+                             np.zeros(0), sp.csr_matrix((0, 2)))
+
+    values = linearize
+
+
+def test_a_start_past_the_linear_constraints_is_projected_onto_them() -> None:
+    from kpamctl.optim.sqp import LINEAR_SLACK, start_point
+
+    problem = _StepProblem()
+    x = start_point(problem, np.array([0.0, 2.0]), {"solver": "clarabel"})  # a step of 2 against a limit of 0.1
+    assert float(np.max(problem.linear.A @ x - problem.linear.b)) <= LINEAR_SLACK
+    np.testing.assert_allclose(x, [0.95, 1.05], atol=1e-6)  # the nearest point on |x₁ − x₀| = 0.1
+    inside = np.array([0.3, 0.35])
+    np.testing.assert_array_equal(start_point(problem, inside, {"solver": "clarabel"}), inside)  # left as it is
+
+
+def test_the_sqp_from_such_a_start_converges_instead_of_shrinking_its_region_away() -> None:
+    from kpamctl.optim.sqp import solve_sqp
+
+    profile = {"sqp": {"max_iterations": 30, "constraint_tolerance": 1e-4, "penalty_initial": 10.0, "penalty_factor": 10.0},
+               "trust_region": {"initial": 0.05, "min": 1e-4, "max": 1.0, "expand": 2.0, "shrink": 0.5, "accept_ratio": 0.1},
+               "qp": {"solver": "clarabel"}}
+    result = solve_sqp(_StepProblem(), np.array([0.0, 2.0]), profile)
+    assert result.feasible and result.status == "converged", result.status
+    np.testing.assert_allclose(result.x, [1.0, 1.0], atol=1e-3)
