@@ -373,3 +373,25 @@ def test_update_to_the_same_configuration_keeps_the_stamp(robot: RobotModel) -> 
     ws.update(q2, 0.06)
     assert ws.stamp != stamp
     np.testing.assert_allclose(ws.frame_jacobian("ee"), J, atol=1e-6)
+
+
+def test_update_back_to_an_earlier_state_gets_its_stamp_again(robot: RobotModel) -> None:
+    """An SQP iterate, two rejected trial points, back to the iterate: the iterate's stamp (and its
+    kinematics); a state more than EARLIER_STATES updates back gets a new one."""
+    from kpamctl.robot.kinematics import EARLIER_STATES
+
+    ws = robot.kinematics()
+    qs = random_qs(robot, EARLIER_STATES + 2, seed=9)
+    ws.update(qs[0], 0.05)
+    stamp0, pose0 = ws.stamp, ws.frame_pose("ee").copy()
+    ws.update(qs[1], 0.05)
+    ws.update(qs[2], 0.05)
+    ws.update(qs[0], 0.05)
+    assert ws.stamp == stamp0
+    np.testing.assert_array_equal(ws.frame_pose("ee"), pose0)
+    ws.update(qs[0], 0.04)  # another opening: another state
+    assert ws.stamp != stamp0
+    for q in qs[1:]:
+        ws.update(q, 0.05)
+    ws.update(qs[0], 0.05)  # now too far back
+    assert ws.stamp != stamp0

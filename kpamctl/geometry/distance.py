@@ -134,7 +134,7 @@ class CollisionWorld:
         hit = self._placements.get(key)
         if hit is None:
             if len(self._placements) > 512:
-                self._placements.clear()
+                del self._placements[next(iter(self._placements))]  # the oldest
             hit = self._placements[key] = make()
         return hit
 
@@ -196,7 +196,7 @@ class CollisionWorld:
             return list(kept[2])
         rows = self._query(kin, obj, margin, self_collision)
         if len(self._answers) > 256:
-            self._answers.clear()
+            del self._answers[next(iter(self._answers))]  # the oldest
         self._answers[key] = (None if obj is None else obj.bodies, None if obj is None else obj.envelope, rows)
         return list(rows)
 

@@ -26,6 +26,10 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _STAMPS = itertools.count(1)
 """Update stamps, unique across all workspaces of the process."""
 
+EARLIER_STATES = 3
+"""States before the last one that a workspace remembers, so that an update back to one of them
+gets its stamp again (an SQP iterate, then up to two rejected trial points)."""
+
 
 class Kinematics:
     """A reusable kinematics workspace for one ``RobotModel`` (own ``pin.Data``).
@@ -52,7 +56,10 @@ class Kinematics:
         self._has_jac = False
         self._updated = False
         self.stamp = 0
-        """Counts updates: results derived from a workspace can be cached per (workspace, stamp)."""
+        """Names the state of the last update: results derived from a workspace can be cached per
+        (workspace, stamp). An update back to one of the EARLIER_STATES states before the last (an
+        SQP back from rejected trial points) gets that state's stamp again."""
+        self._earlier: list[tuple[np.ndarray, float, bool, int]] = []
         self.q = np.zeros(robot.nq)
         """The configuration of the last update (rad)."""
         self.opening = robot.default_opening
@@ -66,7 +73,8 @@ class Kinematics:
         Jacobians needed by ``frame_jacobian`` / ``point_jacobian``.
 
         An update to the configuration and opening of the last one (Jacobians included if asked)
-        changes nothing, not even ``stamp``: what was derived from the workspace stays valid."""
+        changes nothing, not even ``stamp``: what was derived from the workspace stays valid; one
+        back to one of the few states before gets that state's stamp."""
         r = self.robot
         q = np.asarray(q, dtype=float)
         if q.shape != (r.nq,):
@@ -76,6 +84,10 @@ class Kinematics:
         o = r._opening(opening) if r._gripper is not None else self.opening
         if self._updated and (self._has_jac or not jacobians) and o == self.opening and np.array_equal(q, self.q):
             return
+        earlier = self._earlier
+        if self._updated:
+            earlier.insert(0, (self.q, self.opening, self._has_jac, self.stamp))
+            del earlier[EARLIER_STATES:]
         qf = self._q_full
         if r._arm_prefix:
             qf[: r.nq] = q
@@ -93,7 +105,11 @@ class Kinematics:
         self.q = q.copy()
         self._has_jac = jacobians
         self._updated = True
-        self.stamp = next(_STAMPS)
+        back = next((k for k, e in enumerate(earlier) if e[1] == o and e[2] == jacobians and np.array_equal(e[0], q)), None)
+        if back is not None:  # back to an earlier state: what was derived from it holds again
+            self.stamp = earlier.pop(back)[3]
+        else:
+            self.stamp = next(_STAMPS)
 
     def _fid(self, frame: FrameRef) -> int:
         if not self._updated:
