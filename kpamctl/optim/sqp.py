@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from kpamctl.optim.problem import Linearization, SQPProblem
 from kpamctl.optim.qp import QP, build_qp, solve_qp
@@ -62,30 +61,6 @@ def _model_merit(problem: SQPProblem, x: np.ndarray, lin: Linearization, dx: np.
     return obj + mu * pen
 
 
-LINEAR_SLACK = 1e-6
-"""Largest violation (of a linear row's own unit: radians for a joint step) of the linear
-constraints A x ≤ b that the SQP starts from as it is; a start past it is projected first."""
-
-
-def start_point(problem: SQPProblem, x0: np.ndarray, qpcfg: dict[str, Any]) -> np.ndarray:
-    """Where the SQP starts: ``x0`` clipped into the bounds, and when it breaks a linear
-    constraint A x ≤ b by more than LINEAR_SLACK, its projection onto them (the nearest x in the
-    Euclidean norm, one QP). Every subproblem keeps the iterate within the linear constraints, and
-    no trust region can make a subproblem feasible from a start that breaks them by more than its
-    half-width: without the projection such a start only shrinks the region until the SQP gives
-    up (a seed path with a joint step past the step limit). If the projection fails, the clipped
-    start."""
-    lin = problem.linear
-    x = np.clip(np.asarray(x0, dtype=float), lin.lb, lin.ub)
-    if lin.A is None or not lin.A.shape[0] or lin.b is None or float(np.max(lin.A @ x - lin.b)) <= LINEAR_SLACK:
-        return x
-    n = len(x)
-    qp = QP(sp.identity(n, format="csc"), -x, sp.csc_matrix(lin.A), np.asarray(lin.b, dtype=float), sp.csc_matrix((0, n)), np.zeros(0),
-            np.asarray(lin.lb, dtype=float), np.asarray(lin.ub, dtype=float), n)
-    z = solve_qp(qp, qpcfg.get("solver", "clarabel"), qpcfg.get("options"))
-    return x if z is None else np.clip(z, lin.lb, lin.ub)
-
-
 def solve_sqp(problem: SQPProblem, x0: np.ndarray, profile: dict[str, Any], *, deadline: float | None = None,
               log=None) -> SQPResult:
     """Run the SQP from ``x0`` with the profile's settings; ``log(dict)`` sees every iteration."""
@@ -98,7 +73,7 @@ def solve_sqp(problem: SQPProblem, x0: np.ndarray, profile: dict[str, Any], *, d
     step_tol = sqp.get("step_tolerance", 1e-4)
     mu = float(sqp["penalty_initial"])
     radius = float(tr["initial"])
-    x = start_point(problem, x0, qpcfg)
+    x = np.clip(np.asarray(x0, dtype=float), problem.linear.lb, problem.linear.ub)
     lin = problem.linearize(x)
     iterations = qp_solves = 0
     last_qp: QP | None = None
