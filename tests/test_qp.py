@@ -66,3 +66,62 @@ def test_an_infeasible_subproblem_gives_no_step() -> None:
     qp = build_qp(P, c, x, lin, linear, mu=1.0, radius=0.2)
     qp.lb[0], qp.ub[0] = 1.0, -1.0  # an empty box
     assert solve_qp(qp, "clarabel") is None
+
+
+class _StepProblem:
+    """Two-knot toy SQP problem: min ‖x − target‖² with |x₁ − x₀| ≤ 0.1 (linear, as the planner's
+    joint-step limit) and the nonlinear row x₀² + x₁² ≥ 0.25 (g = 0.25 − ‖x‖² ≤ 0)."""
+
+    n = 2
+
+    def __init__(self) -> None:
+        self.target = np.array([1.0, 1.0])
+        self.P = sp.csc_matrix(2.0 * np.eye(2))
+        self.c = -2.0 * self.target
+        D = sp.csr_matrix(np.array([[-1.0, 1.0], [1.0, -1.0]]))
+        self.linear = LinearConstraints(np.full(2, -3.0), np.full(2, 3.0), D, np.full(2, 0.1))
+
+    def linearize(self, x: np.ndarray) -> Linearization:
+        return Linearization(np.zeros(0), sp.csr_matrix((0, 2)), np.array([0.25 - x @ x]), sp.csr_matrix(-2.0 * x[None, :]),
+                             np.zeros(0), sp.csr_matrix((0, 2)))
+
+    values = linearize
+
+
+PROFILE = {"sqp": {"max_iterations": 60, "constraint_tolerance": 1e-4, "penalty_initial": 10.0, "penalty_factor": 10.0,
+                   "max_penalty_rounds": 3},
+           "trust_region": {"initial": 0.1, "min": 1e-4, "max": 1.0, "expand": 2.0, "shrink": 0.5, "accept_ratio": 0.1},
+           "qp": {"solver": "clarabel"}}
+
+
+def test_a_start_no_subproblem_can_leave_gives_what_solving_every_subproblem_gives(monkeypatch) -> None:
+    """From a start with a step of 2 against a limit of 0.1 every subproblem is infeasible: once
+    Clarabel proves the first one so, the rest are not solved, and the result is the one the SQP
+    reaches solving them all (status, iterations, iterate, penalty, last subproblem)."""
+    import kpamctl.optim.sqp as sqp_module
+
+    for start in ([0.0, 2.0], [0.1, 0.6]):  # the second: clearance-feasible (‖x‖ ≥ 0.5) but past the step limit
+        short = sqp_module.solve_sqp(_StepProblem(), np.array(start), PROFILE)
+        real = sqp_module.solve_qp_status
+
+        def never_proven(qp, solver="clarabel", options=None):
+            z, outcome = real(qp, solver, options)
+            return z, "failed" if outcome == "infeasible" else outcome
+
+        monkeypatch.setattr(sqp_module, "solve_qp_status", never_proven)
+        full = sqp_module.solve_sqp(_StepProblem(), np.array(start), PROFILE)
+        monkeypatch.undo()
+        assert short.status == full.status == "qp_failed"
+        assert (short.iterations, short.feasible, short.penalty) == (full.iterations, full.feasible, full.penalty)
+        np.testing.assert_array_equal(short.x, full.x)
+        np.testing.assert_array_equal(short.last_qp.lb, full.last_qp.lb)
+        assert short.qp_solves == 1 < full.qp_solves == full.iterations
+    assert full.feasible  # the second start's nonlinear row holds: returned as it is, as before
+
+
+def test_a_feasible_start_is_solved_as_usual() -> None:
+    from kpamctl.optim.sqp import solve_sqp
+
+    result = solve_sqp(_StepProblem(), np.array([0.3, 0.35]), PROFILE)
+    assert result.feasible and result.status == "converged" and result.qp_solves == result.iterations
+    np.testing.assert_allclose(result.x, [1.0, 1.0], atol=1e-3)

@@ -95,31 +95,41 @@ def _csc(rows: list, cols: list, vals: list, shape: tuple[int, int]) -> sp.csc_m
 
 
 def solve_qp(qp: QP, solver: str = "clarabel", options: dict | None = None) -> np.ndarray | None:
-    """Solve the QP; the full solution z, or None if the backend failed. Clarabel is called
-    directly, with the problem qpsolvers would give it (:func:`_solve_clarabel`); any other
-    backend through qpsolvers."""
+    """Solve the QP; the full solution z, or None if the backend failed."""
+    return solve_qp_status(qp, solver, options)[0]
+
+
+def solve_qp_status(qp: QP, solver: str = "clarabel", options: dict | None = None) -> tuple[np.ndarray | None, str]:
+    """Solve the QP: (z, ``solved``), or (None, ``infeasible``) when the backend proves that no z
+    meets the constraints (Clarabel's primal infeasibility certificate), or (None, ``failed``).
+    Clarabel is called directly, with the problem qpsolvers would give it
+    (:func:`_solve_clarabel`); any other backend through qpsolvers (its failures are ``failed``)."""
     kwargs = dict(options or {})
     try:
         with warnings.catch_warnings():  # an infeasible QP is answered below (None: shrink the trust region)
             warnings.simplefilter("ignore", UserWarning)
             if solver == "clarabel":
-                z = _solve_clarabel(qp, kwargs)
+                z, status = _solve_clarabel(qp, kwargs)
             else:
                 z = qpsolvers.solve_qp(
                     qp.P, qp.q, G=qp.G if qp.G.shape[0] else None, h=qp.h if qp.G.shape[0] else None,
                     A=qp.A if qp.A.shape[0] else None, b=qp.b if qp.A.shape[0] else None,
                     lb=qp.lb, ub=qp.ub, solver=solver, **kwargs,
                 )
+                status = "solved" if z is not None else "failed"
     except Exception:  # noqa: BLE001 - a backend failure is reported as "no step"
-        return None
-    return None if z is None or not np.isfinite(z).all() else z
+        return None, "failed"
+    if z is None or not np.isfinite(z).all():
+        return None, status if status != "solved" else "failed"
+    return z, "solved"
 
 
-def _solve_clarabel(qp: QP, options: dict) -> np.ndarray | None:
+def _solve_clarabel(qp: QP, options: dict) -> tuple[np.ndarray | None, str]:
     """Clarabel on the QP in its conic form, as qpsolvers' Clarabel backend states it: the
     equalities in a zero cone, then the inequalities, −z ≤ −lb and z ≤ ub in a nonnegative cone,
     less the rows whose bound is infinite, which Clarabel's presolve would drop (the slacks' upper
-    bounds: about a third of the rows). The solution, or None unless Clarabel reports it solved."""
+    bounds: about a third of the rows). (z, ``solved``), (None, ``infeasible``) on a primal
+    infeasibility certificate, else (None, ``failed``)."""
     import clarabel
 
     m = qp.P.shape[0]
@@ -142,6 +152,6 @@ def _solve_clarabel(qp: QP, options: dict) -> np.ndarray | None:
         setattr(settings, key, value)
     solver = clarabel.DefaultSolver(qp.P, qp.q, sp.vstack(blocks, format="csc"), np.concatenate(rhs), cones, settings)
     result = solver.solve()
-    if result.status != clarabel.SolverStatus.Solved:
-        return None
-    return np.array(result.x)
+    if result.status == clarabel.SolverStatus.Solved:
+        return np.array(result.x), "solved"
+    return None, "infeasible" if result.status == clarabel.SolverStatus.PrimalInfeasible else "failed"

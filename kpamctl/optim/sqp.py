@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from kpamctl.optim.problem import Linearization, SQPProblem
-from kpamctl.optim.qp import QP, build_qp, solve_qp
+from kpamctl.optim.qp import QP, build_qp, solve_qp_status
 
 
 @dataclass
@@ -79,17 +79,30 @@ def solve_sqp(problem: SQPProblem, x0: np.ndarray, profile: dict[str, Any], *, d
     last_qp: QP | None = None
     status = "max_iterations"
     rejected = 0
+    futile: tuple | None = None
+    """Set when a subproblem is proven infeasible at a trust region no later one exceeds (its
+    iterate, linearisation, penalty, region): the slacks make every nonlinear row satisfiable, so
+    the linear constraints and the box cannot be met together, and with the iterate fixed and the
+    region never larger again no later subproblem can be either (the penalty does not enter
+    them). The remaining iterations then run their bookkeeping without solving, which gives the
+    result solving them would."""
     for _round in range(int(sqp.get("max_penalty_rounds", 5)) + 1):
         while iterations < sqp["max_iterations"]:
             if time.perf_counter() > deadline:
                 status = "time_limit"
                 break
             iterations += 1
-            merit, _ = _merit(problem, x, lin, mu)
-            qp = build_qp(problem.P, problem.c, x, lin, problem.linear, mu, radius)
-            last_qp = qp
-            z = solve_qp(qp, qpcfg.get("solver", "clarabel"), qpcfg.get("options"))
-            qp_solves += 1
+            if futile is not None:  # no subproblem from here on can be feasible: the answer is known
+                futile = (x, lin, mu, radius)
+                z = None
+            else:
+                merit, _ = _merit(problem, x, lin, mu)
+                qp = build_qp(problem.P, problem.c, x, lin, problem.linear, mu, radius)
+                last_qp = qp
+                z, outcome = solve_qp_status(qp, qpcfg.get("solver", "clarabel"), qpcfg.get("options"))
+                qp_solves += 1
+                if outcome == "infeasible" and radius >= float(tr["initial"]) * 0.5:
+                    futile = (x, lin, mu, radius)
             if z is None:
                 radius *= tr["shrink"]
                 if radius < tr["min"]:
@@ -129,6 +142,8 @@ def solve_sqp(problem: SQPProblem, x0: np.ndarray, profile: dict[str, Any], *, d
             break
         mu *= sqp["penalty_factor"]
         radius = max(radius, float(tr["initial"]) * 0.5)
+    if futile is not None:  # the subproblem the last iteration would have tried
+        last_qp = build_qp(problem.P, problem.c, futile[0], futile[1], problem.linear, futile[2], futile[3])
     violation = max_violation(lin)
     _, cost = _merit(problem, x, lin, 0.0)
     return SQPResult(x, violation <= tol, violation, cost, iterations, qp_solves, mu, time.perf_counter() - t0, status, last_qp, lin)
