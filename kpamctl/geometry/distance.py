@@ -4,20 +4,22 @@ For a configuration ``q`` (and, after the grasp, an object attached to the tool 
 ``T_ee_object``) :meth:`CollisionWorld.query` returns every relevant pair closer than a query margin:
 distance ``d`` (negative when penetrating — all shapes are convex, so Coal's depth is exact),
 witness points, the normal ``n`` from body A to body B, and ``∂d/∂q = nᵀ(J_B(p_B) − J_A(p_A))`` from
-Pinocchio point Jacobians. A broad phase on world-aligned bounding boxes (one vectorised numpy
-pass) skips far pairs before Coal is called.
+Pinocchio point Jacobians, all rows of a query in one batched product. A broad phase on
+world-aligned bounding boxes (:func:`kpamctl.geometry.placed.near_pairs`: each body against the
+other set's union box, then the survivors pair by pair) skips far pairs before Coal is called.
 
 :meth:`CollisionWorld.query_swept` does the same for the motion between two knots: each moving
 body is replaced by the convex hull of its support points at both configurations (TrajOpt's
-convex-hull cast), so a thin wall between two knots is seen even when neither knot touches it.
-The Jacobian splits between the two knots by where the witness point lies on the hull.
+convex-hull cast, :mod:`kpamctl.geometry.swept`), so a thin wall between two knots is seen even
+when neither knot touches it. The Jacobian splits between the two knots by where the witness
+point lies on the hull.
+
+Placements (a knot's bodies in the world) are kept per kinematics workspace and its ``stamp``,
+and a resting object's once; a query's answer is kept while its workspace is not moved.
 
 Which pairs count: robot vs scene; robot vs object (without the hand while it may touch the
 object: at the grasp and while held); held object vs scene; robot self-collision pairs (the
 robot's filter). Units: metres, radians.
-
-Why one module: CollisionWorld and the row types it returns: the knot query, the swept query and
-their Jacobians share the labelled bodies, the broad phase and the placed object's cache.
 """
 
 from __future__ import annotations

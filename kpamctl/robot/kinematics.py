@@ -59,7 +59,8 @@ class Kinematics:
         """Names the state of the last update: results derived from a workspace can be cached per
         (workspace, stamp). An update back to one of the EARLIER_STATES states before the last (an
         SQP back from rejected trial points) gets that state's stamp again."""
-        self._earlier: list[tuple[np.ndarray, float, bool, int]] = []
+        self._earlier: list[tuple[bytes, float, bool, int]] = []
+        self._q_key = b""
         self.q = np.zeros(robot.nq)
         """The configuration of the last update (rad)."""
         self.opening = robot.default_opening
@@ -82,11 +83,12 @@ class Kinematics:
         if not np.isfinite(q).all():
             raise InputError(f"{r.name}: q contains NaN or infinity: {q.tolist()}")
         o = r._opening(opening) if r._gripper is not None else self.opening
-        if self._updated and (self._has_jac or not jacobians) and o == self.opening and np.array_equal(q, self.q):
+        key = q.tobytes()  # the state compared by its bytes: cheaper than comparing arrays
+        if self._updated and (self._has_jac or not jacobians) and o == self.opening and key == self._q_key:
             return
         earlier = self._earlier
         if self._updated:
-            earlier.insert(0, (self.q, self.opening, self._has_jac, self.stamp))
+            earlier.insert(0, (self._q_key, self.opening, self._has_jac, self.stamp))
             del earlier[EARLIER_STATES:]
         qf = self._q_full
         if r._arm_prefix:
@@ -103,9 +105,10 @@ class Kinematics:
             pin.forwardKinematics(self._model, self._data, qf)
         pin.updateFramePlacements(self._model, self._data)
         self.q = q.copy()
+        self._q_key = key
         self._has_jac = jacobians
         self._updated = True
-        back = next((k for k, e in enumerate(earlier) if e[1] == o and e[2] == jacobians and np.array_equal(e[0], q)), None)
+        back = next((k for k, e in enumerate(earlier) if e[0] == key and e[1] == o and e[2] == jacobians), None)
         if back is not None:  # back to an earlier state: what was derived from it holds again
             self.stamp = earlier.pop(back)[3]
         else:
