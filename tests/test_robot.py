@@ -135,6 +135,28 @@ def test_point_jacobian_matches_finite_differences(robot: RobotModel, frame: str
         np.testing.assert_allclose(ws.point_jacobian_along(frame, p_world, n), n @ J, atol=1e-14)
 
 
+def test_batched_jacobian_rows_match_finite_differences(robot: RobotModel) -> None:
+    """jacobian_rows_along: many points on several frames at once, each row against central
+    differences of nᵀ·p(q) and against the one-point point_jacobian_along."""
+    rng = np.random.default_rng(6)
+    ws = robot.kinematics()
+    names = ["ee", "iiwa_link_2", "iiwa_link_4", "wsg_finger_left", "iiwa_link_4"]
+    for q in random_qs(robot, 3, seed=7):
+        opening = float(rng.uniform(0.0, 0.110))
+        frames = np.array([robot.frame_id(f) for f in names])
+        p_local = np.c_[rng.normal(scale=0.1, size=(len(names), 3)), np.ones(len(names))]
+        p_world = np.array([(robot.frame_pose(q, f, opening) @ p)[:3] for f, p in zip(names, p_local)])
+        n = rng.normal(size=(len(names), 3))
+        ws.update(q, opening)
+        rows = ws.jacobian_rows_along(frames, p_world, n)
+        assert rows.shape == (len(names), robot.nq)
+        for k, f in enumerate(names):
+            fd = n[k] @ _fd_point_jacobian(robot, q, f, p_local[k], opening)
+            np.testing.assert_allclose(rows[k], fd, atol=1e-7)
+            np.testing.assert_allclose(rows[k], ws.point_jacobian_along(f, p_world[k], n[k]), atol=1e-14)
+    assert ws.jacobian_rows_along(np.zeros(0, dtype=int), np.zeros((0, 3)), np.zeros((0, 3))).shape == (0, robot.nq)
+
+
 @pytest.mark.parametrize("frame", ["ee", "iiwa_link_6"])
 def test_frame_jacobian_matches_finite_differences(robot: RobotModel, frame: str) -> None:
     h = 1e-6
@@ -326,3 +348,50 @@ def test_flat_mesh_is_rejected_not_segfaulting(tmp_path: Path) -> None:
         RobotModel.from_urdf(urdf, ee_frame="tool")
     with pytest.raises(GeometryError, match="at least 4"):
         convex_hull(np.zeros((3, 3)), "test")
+
+
+def test_update_to_the_same_configuration_keeps_the_stamp(robot: RobotModel) -> None:
+    """Results derived from a workspace are cached by its stamp: an update to the configuration,
+    opening and Jacobian state it already has keeps it; any change gives a new one."""
+    ws = robot.kinematics()
+    q = random_qs(robot, 1, seed=8)[0]
+    ws.update(q, 0.05, jacobians=False)
+    first = ws.stamp
+    ws.update(q.copy(), 0.05, jacobians=False)
+    assert ws.stamp == first
+    ws.update(q, 0.05)  # Jacobians now asked for: recomputed
+    with_jac = ws.stamp
+    assert with_jac != first
+    ws.update(q, 0.05, jacobians=False)  # Jacobians still there
+    assert ws.stamp == with_jac
+    J = ws.frame_jacobian("ee")
+    ws.update(q, 0.06)
+    assert ws.stamp != with_jac
+    q2 = q.copy()
+    q2[3] += 1e-9
+    stamp = ws.stamp
+    ws.update(q2, 0.06)
+    assert ws.stamp != stamp
+    np.testing.assert_allclose(ws.frame_jacobian("ee"), J, atol=1e-6)
+
+
+def test_update_back_to_an_earlier_state_gets_its_stamp_again(robot: RobotModel) -> None:
+    """An SQP iterate, two rejected trial points, back to the iterate: the iterate's stamp (and its
+    kinematics); a state more than EARLIER_STATES updates back gets a new one."""
+    from kpamctl.robot.kinematics import EARLIER_STATES
+
+    ws = robot.kinematics()
+    qs = random_qs(robot, EARLIER_STATES + 2, seed=9)
+    ws.update(qs[0], 0.05)
+    stamp0, pose0 = ws.stamp, ws.frame_pose("ee").copy()
+    ws.update(qs[1], 0.05)
+    ws.update(qs[2], 0.05)
+    ws.update(qs[0], 0.05)
+    assert ws.stamp == stamp0
+    np.testing.assert_array_equal(ws.frame_pose("ee"), pose0)
+    ws.update(qs[0], 0.04)  # another opening: another state
+    assert ws.stamp != stamp0
+    for q in qs[1:]:
+        ws.update(q, 0.05)
+    ws.update(qs[0], 0.05)  # now too far back
+    assert ws.stamp != stamp0

@@ -26,6 +26,10 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _STAMPS = itertools.count(1)
 """Update stamps, unique across all workspaces of the process."""
 
+EARLIER_STATES = 3
+"""States before the last one that a workspace remembers, so that an update back to one of them
+gets its stamp again (an SQP iterate, then up to two rejected trial points)."""
+
 
 class Kinematics:
     """A reusable kinematics workspace for one ``RobotModel`` (own ``pin.Data``).
@@ -45,10 +49,18 @@ class Kinematics:
         self._S[:, :3] = np.eye(3)
         self._w6 = np.zeros(6)
         self._tfs = [coal.Transform3s() for _ in robot.collision_pieces]
+        frames = sorted({int(f) for f in robot._piece_frames})
+        self._pieces = (frames, np.array([frames.index(int(f)) for f in robot._piece_frames], dtype=int),
+                        np.array([p.T_frame_piece for p in robot.collision_pieces], dtype=float).reshape(-1, 4, 4))
+        """Collision pieces: the frames they hang on, each piece's frame among them, their poses in it."""
         self._has_jac = False
         self._updated = False
         self.stamp = 0
-        """Counts updates: results derived from a workspace can be cached per (workspace, stamp)."""
+        """Names the state of the last update: results derived from a workspace can be cached per
+        (workspace, stamp). An update back to one of the EARLIER_STATES states before the last (an
+        SQP back from rejected trial points) gets that state's stamp again."""
+        self._earlier: list[tuple[bytes, float, bool, int]] = []
+        self._q_key = b""
         self.q = np.zeros(robot.nq)
         """The configuration of the last update (rad)."""
         self.opening = robot.default_opening
@@ -59,20 +71,31 @@ class Kinematics:
     def update(self, q: np.ndarray, opening: float | None = None, *, jacobians: bool = True) -> None:
         """Compute forward kinematics and every frame placement at ``q`` (rad, shape ``(nq,)``) and
         gripper ``opening`` (m, ``None`` = the robot's default); with ``jacobians`` also the joint
-        Jacobians needed by ``frame_jacobian`` / ``point_jacobian``."""
+        Jacobians needed by ``frame_jacobian`` / ``point_jacobian``.
+
+        An update to the configuration and opening of the last one (Jacobians included if asked)
+        changes nothing, not even ``stamp``: what was derived from the workspace stays valid; one
+        back to one of the few states before gets that state's stamp."""
         r = self.robot
         q = np.asarray(q, dtype=float)
         if q.shape != (r.nq,):
             raise InputError(f"{r.name}: q must have shape ({r.nq},), got {q.shape}")
         if not np.isfinite(q).all():
             raise InputError(f"{r.name}: q contains NaN or infinity: {q.tolist()}")
+        o = r._opening(opening) if r._gripper is not None else self.opening
+        key = q.tobytes()  # the state compared by its bytes: cheaper than comparing arrays
+        if self._updated and (self._has_jac or not jacobians) and o == self.opening and key == self._q_key:
+            return
+        earlier = self._earlier
+        if self._updated:
+            earlier.insert(0, (self._q_key, self.opening, self._has_jac, self.stamp))
+            del earlier[EARLIER_STATES:]
         qf = self._q_full
         if r._arm_prefix:
             qf[: r.nq] = q
         else:
             qf[r._arm_idx] = q
         if r._gripper is not None:
-            o = r._opening(opening)
             if o != self.opening:
                 qf[r._grip_idx] = r._grip_offset + r._grip_ratio * o
                 self.opening = o
@@ -82,9 +105,14 @@ class Kinematics:
             pin.forwardKinematics(self._model, self._data, qf)
         pin.updateFramePlacements(self._model, self._data)
         self.q = q.copy()
+        self._q_key = key
         self._has_jac = jacobians
         self._updated = True
-        self.stamp = next(_STAMPS)
+        back = next((k for k, e in enumerate(earlier) if e[0] == key and e[1] == o and e[2] == jacobians), None)
+        if back is not None:  # back to an earlier state: what was derived from it holds again
+            self.stamp = earlier.pop(back)[3]
+        else:
+            self.stamp = next(_STAMPS)
 
     def _fid(self, frame: FrameRef) -> int:
         if not self._updated:
@@ -146,15 +174,37 @@ class Kinematics:
         w[:] = (nx, ny, nz, y * nz - z * ny, z * nx - x * nz, x * ny - y * nx)  # [n; r × n]
         return w @ J
 
+    def jacobian_rows_along(self, frames: np.ndarray, points_world: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Many ``point_jacobian_along`` rows at once: row ``i`` is ``directions[i]ᵀ ·
+        point_jacobian(frames[i], points_world[i])`` (m × nq, metres per radian per unit of
+        direction), for ``m`` points (m, rigidly attached to the frame indices ``frames``).
+        Each frame's Jacobian is fetched once; the rows come from one batched product
+        ``[n; r × n]ᵀ J``, ``r`` the point less the frame's origin."""
+        frames = np.asarray(frames, dtype=int)
+        m = len(frames)
+        if m == 0:
+            return np.zeros((0, self.robot.nq))
+        unique, inverse = np.unique(frames, return_inverse=True)
+        J = np.empty((len(unique), 6, self.robot.nq))
+        origin = np.empty((len(unique), 3))
+        for k, fid in enumerate(unique.tolist()):
+            J[k] = self.frame_jacobian(fid)
+            origin[k] = self._oMf[fid].translation
+        n = np.asarray(directions, dtype=float).reshape(m, 3)
+        r = np.asarray(points_world, dtype=float).reshape(m, 3) - origin[inverse]
+        w = np.empty((m, 6))
+        w[:, :3] = n
+        w[:, 3] = r[:, 1] * n[:, 2] - r[:, 2] * n[:, 1]
+        w[:, 4] = r[:, 2] * n[:, 0] - r[:, 0] * n[:, 2]
+        w[:, 5] = r[:, 0] * n[:, 1] - r[:, 1] * n[:, 0]
+        return np.einsum("mk,mkj->mj", w, J[inverse])
+
     def piece_poses(self) -> np.ndarray:
         """World poses (N×4×4, metres) of ``robot.collision_pieces``."""
         self._fid(0)
         oMf = self._oMf
-        r = self.robot
-        out = np.empty((len(r._piece_se3), 4, 4))
-        for k, (fid, M) in enumerate(zip(r._piece_frames, r._piece_se3)):
-            out[k] = (oMf[int(fid)] * M).homogeneous
-        return out
+        frames, index, local = self._pieces
+        return np.array([oMf[f].homogeneous for f in frames]).reshape(-1, 4, 4)[index] @ local
 
     def piece_transforms(self) -> list[coal.Transform3s]:
         """World poses of ``robot.collision_pieces`` as ``coal.Transform3s``, aligned with the pieces.
