@@ -1,4 +1,4 @@
-"""Planner CPU time per instance, for comparisons on a shared machine (docs/performance-planner.md).
+"""Planner CPU time per instance, for comparisons on a shared machine (docs/performance.md, "The planner").
 
 Usage: PYTHONPATH=CHECKOUT python benchmarks/plan_cpu.py [--task mug_in_box] [--n 15]
 
