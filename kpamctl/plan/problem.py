@@ -319,22 +319,15 @@ class TrajectoryProblem:
             res.add(lin.values, [(bP, lin.jac)], term.label)
         T_placed = place.T_world_object
         # path constraints at every knot of the carry and in the middle of each segment between two
-        # (the joint path's midpoint, where it bulges furthest from the knots), tightened by
-        # PATH_BUFFER for the rest of the way between them
-        for k in L.transfer_knots() if self.path_terms else ():
-            held = HeldKnot(self._kins[k], self.task, self.grasp.T_ee_object, self.keypoints, self.hull,
-                            keypoint_errors=self.keypoint_errors)
+        # (the joint path's midpoint, where it bulges furthest from the knots; ∂/∂q_a = ∂/∂q_b =
+        # half the midpoint's Jacobian), tightened by PATH_BUFFER for the rest of the way between them
+        points = [(self._kins[k], ((k, 1.0),), f"knot {k}") for k in (L.transfer_knots() if self.path_terms else ())]
+        points += [(self._mid_kins[a], ((a, 0.5), (b, 0.5)), f"between knots {a} and {b}") for a, b in self._path_segments]
+        for kin, weights, where in points:
+            held = HeldKnot(kin, self.task, self.grasp.T_ee_object, self.keypoints, self.hull, keypoint_errors=self.keypoint_errors)
             for term in self.path_terms:
                 path_rows = term.evaluate(held)
-                ineq.add(path_rows.values + PATH_BUFFER, [(self.block[k], path_rows.jac)], f"{term.label}|knot {k}")
-        for a, b in self._path_segments:
-            held = HeldKnot(self._mid_kins[a], self.task, self.grasp.T_ee_object, self.keypoints, self.hull,
-                            keypoint_errors=self.keypoint_errors)
-            for term in self.path_terms:
-                path_rows = term.evaluate(held)  # ∂/∂q_a = ∂/∂q_b = half the midpoint's Jacobian
-                half = 0.5 * path_rows.jac
-                ineq.add(path_rows.values + PATH_BUFFER, [(self.block[a], half), (self.block[b], half)],
-                         f"{term.label}|between knots {a} and {b}")
+                ineq.add(path_rows.values + PATH_BUFFER, [(self.block[k], w * path_rows.jac) for k, w in weights], f"{term.label}|{where}")
         # straight lines and the grasp pose
         for k, T_t in self.fixed_targets.items():
             kin = self._kins[k]
