@@ -321,8 +321,8 @@ class TrajectoryProblem:
         # path constraints at every knot of the carry and in the middle of each segment between two
         # (the joint path's midpoint, where it bulges furthest from the knots; ∂/∂q_a = ∂/∂q_b =
         # half the midpoint's Jacobian), tightened by PATH_BUFFER for the rest of the way between them
-        points = [(self._kins[k], ((k, 1.0),), f"knot {k}") for k in (L.transfer_knots() if self.path_terms else ())]
-        points += [(self._mid_kins[a], ((a, 0.5), (b, 0.5)), f"between knots {a} and {b}") for a, b in self._path_segments]
+        points = [(self._kins[k], [(k, 1.0)], f"knot {k}") for k in (L.transfer_knots() if self.path_terms else ())]
+        points += [(self._mid_kins[a], [(a, 0.5), (b, 0.5)], f"between knots {a} and {b}") for a, b in self._path_segments]
         for kin, weights, where in points:
             held = HeldKnot(kin, self.task, self.grasp.T_ee_object, self.keypoints, self.hull, keypoint_errors=self.keypoint_errors)
             for term in self.path_terms:
